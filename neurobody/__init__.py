@@ -1,0 +1,25 @@
+"""neurobody: composable neural blocks, circuits and integrators for embodied motor learning."""
+
+from .block import Block, Event, Port, as_parameter, heaviside
+from .body import BODY_INPUT, BODY_OUTPUTS, ExternalBody, NativeBody
+from .circuit import Circuit, PortRef, WiringError
+from .integrators import INTEGRATORS, euler_step, get_integrator, rk4_step
+
+__all__ = [
+    "Block",
+    "Event",
+    "Port",
+    "as_parameter",
+    "heaviside",
+    "BODY_INPUT",
+    "BODY_OUTPUTS",
+    "ExternalBody",
+    "NativeBody",
+    "Circuit",
+    "PortRef",
+    "WiringError",
+    "INTEGRATORS",
+    "euler_step",
+    "get_integrator",
+    "rk4_step",
+]

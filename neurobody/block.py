@@ -1,0 +1,183 @@
+"""The block contract: a stateless ``nn.Module`` with declared ports and pure dynamics.
+
+A block owns parameters only. Its state is data held by the circuit (a TensorDict of batch size
+``[B]``); the block describes it with :class:`Port` declarations and maps it to derivatives and
+outputs with pure functions, so RK4 may call it several times a step without side effects.
+
+Shapes: every port declares its shape *per batch element*, units first, e.g. ``(N,)`` for one
+value per unit or ``(N, 2 * N)`` for a weight matrix; the tensors it carries are ``[B, *shape]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import torch
+from torch import Tensor, nn
+
+TensorMap = Mapping[str, Tensor]
+
+__all__ = ["Port", "Block", "Event", "as_parameter", "heaviside"]
+
+
+@dataclass(frozen=True)
+class Port:
+    """A named port of a block.
+
+    Attributes:
+        name: the port's name, unique among the block's ports of its kind.
+        shape: the shape per batch element, units first (``()`` is not allowed: use ``(1,)``).
+        discrete: for a state port, ``True`` when it changes only in :meth:`Block.update`
+            (its derivative is zero), e.g. a latched phase measurement.
+        feedthrough: for an output port, ``True`` when it depends on the block's inputs at the
+            same instant (an algebraic dependency); ``False`` when it is a function of the
+            block's state alone. The circuit orders feedthrough outputs and rejects algebraic
+            loops among them.
+    """
+
+    name: str
+    shape: tuple[int, ...]
+    discrete: bool = False
+    feedthrough: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.name.isidentifier():
+            raise ValueError(f"port name {self.name!r} must be a Python identifier")
+        if len(self.shape) == 0 or any(int(s) <= 0 for s in self.shape):
+            raise ValueError(f"port {self.name!r}: shape {self.shape} must be non-empty and positive")
+
+
+@dataclass(frozen=True)
+class Event:
+    """What a discrete update detected during one step, for each batch element.
+
+    Attributes:
+        mask: ``[B]`` bool, where the event happened in this step.
+        time: ``[B]`` the (interpolated) time at which it happened.
+        values: ``[B, K]`` the values to log with it.
+    """
+
+    mask: Tensor
+    time: Tensor
+    values: Tensor
+
+
+def heaviside(x: Tensor) -> Tensor:
+    """H(x) = 1 for x > 0, else 0, in the dtype of ``x``."""
+    return (x > 0).to(x.dtype)
+
+
+def as_parameter(value: float | Tensor, name: str, units: int | None = None) -> Tensor:
+    """Turn a parameter into a tensor that broadcasts against ``[B, units]``.
+
+    A float gives a 0-d tensor; a tensor of shape ``[B]`` becomes ``[B, 1]`` (one value per
+    batch element); ``[B, units]`` stays (one value per unit and batch element); ``[units]`` is
+    not accepted because it is ambiguous with ``[B]``: pass ``[1, units]`` for per-unit values
+    shared by the batch. The batch size is checked against the state when a circuit starts.
+    """
+    # float64 whatever torch's default: a float32 round trip would perturb the paper's constants.
+    t = torch.as_tensor(value).to(torch.float64)
+    if t.dim() == 0:
+        return t
+    if t.dim() == 1:
+        return t.reshape(-1, 1)
+    if t.dim() == 2 and units is not None and t.shape[1] == units:
+        return t
+    raise ValueError(
+        f"parameter {name!r} has shape {tuple(t.shape)}: expected a scalar, [B] or [B, {units}]"
+    )
+
+
+class Block(nn.Module):
+    """Base class of every neural or body block.
+
+    Subclasses declare ``state_ports``, ``input_ports`` and ``output_ports`` (tuples of
+    :class:`Port`) in ``__init__`` and implement:
+
+    * :meth:`derivative` -- the ODE right-hand side of the continuous state ports;
+    * :meth:`state_output` -- the outputs declared ``feedthrough=False`` (functions of the
+      state alone), and :meth:`output` -- the feedthrough ones (functions of state and inputs);
+    * :meth:`initial_state`, and where a state starts at an input's value,
+      :meth:`refine_initial_state`;
+    * :meth:`update` -- only for blocks with discrete updates (set ``has_update = True``).
+
+    Parameters are buffers made with :func:`register_parameters` (float64; the circuit casts
+    them to the run's dtype), so ``block.to(dtype)`` and per-batch sweeps work alike.
+
+    All of these are pure: no ``dt`` in ``derivative``, no mutation of the module or the inputs.
+    """
+
+    has_update: bool = False
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.state_ports: tuple[Port, ...] = ()
+        self.input_ports: tuple[Port, ...] = ()
+        self.output_ports: tuple[Port, ...] = ()
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        """d(state)/dt for the continuous state ports (discrete ones may be omitted)."""
+        return {}
+
+    def state_output(self, state: TensorMap) -> dict[str, Tensor]:
+        """The output ports declared with ``feedthrough=False``."""
+        return {}
+
+    def output(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        """The output ports declared with ``feedthrough=True`` (the default)."""
+        return {}
+
+    def update(
+        self,
+        before: TensorMap,
+        after: TensorMap,
+        inputs_before: TensorMap,
+        inputs_after: TensorMap,
+        t: Tensor,
+        dt: float,
+    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        """A discrete update after a step from ``t`` to ``t + dt``.
+
+        Returns the state ports it changes (new values) and the events it detected.
+        """
+        return {}, {}
+
+    # -- initial state ----------------------------------------------------------------------
+    def initial_state(self, batch: int, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
+        """The paper's initial state; zeros unless a subclass says otherwise."""
+        return {p.name: torch.zeros(batch, *p.shape, dtype=dtype, device=device) for p in self.state_ports}
+
+    def refine_initial_state(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        """Set states that start at their input's initial value (filters); default: unchanged."""
+        return dict(state)
+
+    # -- helpers ----------------------------------------------------------------------------
+    def ports(self, kind: str) -> dict[str, Port]:
+        """The ports of one kind (``"state"``, ``"input"`` or ``"output"``) by name."""
+        table = {"state": self.state_ports, "input": self.input_ports, "output": self.output_ports}
+        return {p.name: p for p in table[kind]}
+
+    def parameter_batch_sizes(self) -> dict[str, int]:
+        """Batch sizes of the parameters given per batch element (buffers with a leading dim)."""
+        return {name: int(b.shape[0]) for name, b in self.named_buffers(recurse=False) if b.dim() >= 2}
+
+    def extra_repr(self) -> str:
+        s = ", ".join(p.name for p in self.state_ports)
+        i = ", ".join(p.name for p in self.input_ports)
+        o = ", ".join(p.name for p in self.output_ports)
+        return f"state=({s}), inputs=({i}), outputs=({o})"
+
+
+def check_positive(**values: float | Tensor) -> None:
+    """Raise ``ValueError`` naming the first value that is not strictly positive."""
+    for name, v in values.items():
+        if bool(torch.any(torch.as_tensor(v) <= 0)):
+            raise ValueError(f"{name} must be > 0, got {v if not torch.is_tensor(v) else v.tolist()}")
+
+
+def register_parameters(block: Block, units: int | None, **values: float | Tensor) -> None:
+    """Register each value as a buffer via :func:`as_parameter`."""
+    for name, v in values.items():
+        block.register_buffer(name, as_parameter(v, name, units), persistent=True)

@@ -1,0 +1,86 @@
+"""The body interface: what a body gives the neural circuit and what it takes from it.
+
+Every body, native or external, provides per muscle its ``length``, its lengthening ``velocity``
+and its ``ib`` signal (the Golgi tendon organ, eq 4's S^Ib, or a body's equivalent such as a
+fin's bending angle), plus the centre of mass ``com_pos`` and ``com_vel``; it takes per muscle a
+stiffness ``command`` (the alpha motor neuron's output; the body maps it to a stiffness
+``k = k0 + tanh(command)``, eq 16).
+
+* A :class:`NativeBody` is a :class:`~neurobody.block.Block` integrated in the same RK4 state as
+  the neurons (as the paper did for the mass-spring).
+* An :class:`ExternalBody` advances itself (e.g. MuJoCo) over a control step while the neural
+  circuit integrates with the body's outputs held (explicit co-simulation).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import torch
+from torch import Tensor
+
+from .block import Block
+
+__all__ = ["BODY_OUTPUTS", "BODY_INPUT", "NativeBody", "ExternalBody", "check_body_ports"]
+
+#: Output ports every body provides; the first three have one value per muscle.
+BODY_OUTPUTS = ("length", "velocity", "ib", "com_pos", "com_vel")
+#: The per-muscle stiffness command every body takes.
+BODY_INPUT = "command"
+
+
+def check_muscle_count(n_muscles: int) -> None:
+    """Reject bodies with fewer than two muscles (the architecture needs phase differences)."""
+    if int(n_muscles) < 2:
+        raise ValueError(f"a body needs at least 2 muscles, got n_muscles={n_muscles}")
+
+
+def check_body_ports(block: Block, n_muscles: int) -> None:
+    """Check that ``block`` declares the body interface for ``n_muscles`` muscles."""
+    outputs = block.ports("output")
+    for name in BODY_OUTPUTS:
+        if name not in outputs:
+            raise TypeError(f"{type(block).__name__} lacks the body output {name!r}")
+    for name in BODY_OUTPUTS[:3]:
+        if outputs[name].shape != (n_muscles,):
+            raise TypeError(f"body output {name!r} has shape {outputs[name].shape}, expected ({n_muscles},)")
+    inputs = block.ports("input")
+    if BODY_INPUT not in inputs or inputs[BODY_INPUT].shape != (n_muscles,):
+        raise TypeError(f"{type(block).__name__} needs the input {BODY_INPUT!r} of shape ({n_muscles},)")
+
+
+class NativeBody(Block):
+    """A body written as an ODE block; subclasses set ``n_muscles`` and the body ports."""
+
+    n_muscles: int
+    #: dimension of the centre-of-mass vectors (2 for a planar body)
+    com_dim: int
+
+
+class ExternalBody(ABC):
+    """A body that advances itself over a control step (an external physics engine).
+
+    The co-simulation loop calls :meth:`reset` once, then repeatedly reads :meth:`observe`,
+    integrates the neural circuit over one control step with those outputs held, and passes the
+    circuit's command to :meth:`advance`.
+    """
+
+    n_muscles: int
+    com_dim: int
+    batch_size: int
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Put every body of the batch in its initial configuration."""
+
+    @abstractmethod
+    def observe(self) -> dict[str, Tensor]:
+        """The body outputs :data:`BODY_OUTPUTS`, each ``[B, ...]``, at the current time."""
+
+    @abstractmethod
+    def advance(self, command: Tensor, duration: float) -> None:
+        """Advance every body by ``duration`` seconds under the stiffness ``command`` ``[B, N]``."""
+
+    def stiffness(self, command: Tensor, k0: float | Tensor = 1.0) -> Tensor:
+        """Eq (16): ``k = k0 + tanh(command)``."""
+        return k0 + torch.tanh(command)

@@ -1,0 +1,423 @@
+"""A circuit: named blocks wired by name, with a packed flat state for stepping.
+
+The state is a TensorDict of batch size ``[B]`` nested by block name (``state["cpg", "x"]``).
+For stepping it is packed into two flat tensors: ``yc`` ``[B, Dc]`` with the continuous state
+ports (what an integrator advances) and ``yd`` ``[B, Dd]`` with the discrete ones (changed only by
+discrete updates). Inside a step blocks see named views of these tensors, so no copy is made.
+
+Evaluation order: first every block's state-only outputs (``Port.feedthrough=False``), then the
+feedthrough outputs block by block in a topological order computed once when the circuit is
+built; a cycle among feedthrough outputs is an algebraic loop and an error.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor, nn
+
+from .block import Block, Event, Port
+
+__all__ = ["Circuit", "WiringError", "PortRef", "parse_ref"]
+
+Views = dict[str, dict[str, Tensor]]
+
+
+class WiringError(ValueError):
+    """A circuit's wiring is invalid; the message names the culprit."""
+
+
+@dataclass(frozen=True)
+class PortRef:
+    """``block.port``."""
+
+    block: str
+    port: str
+
+    def __str__(self) -> str:
+        return f"{self.block}.{self.port}"
+
+
+def parse_ref(ref: str | tuple[str, str] | PortRef) -> PortRef:
+    """Parse ``"block.port"`` (or a ``(block, port)`` pair) into a :class:`PortRef`."""
+    if isinstance(ref, PortRef):
+        return ref
+    if isinstance(ref, tuple):
+        return PortRef(*ref)
+    parts = str(ref).split(".")
+    if len(parts) != 2 or not all(parts):
+        raise WiringError(f"{ref!r} is not of the form 'block.port'")
+    return PortRef(*parts)
+
+
+@dataclass(frozen=True)
+class _Slot:
+    block: str
+    port: str
+    shape: tuple[int, ...]
+    offset: int
+    size: int
+
+
+def _parse_wire(wire: str | tuple) -> tuple[PortRef, PortRef]:
+    if isinstance(wire, str):
+        if "->" not in wire:
+            raise WiringError(f"wire {wire!r} must read 'src.port -> dst.port'")
+        src, dst = (w.strip() for w in wire.split("->"))
+        return parse_ref(src), parse_ref(dst)
+    src, dst = wire
+    return parse_ref(src), parse_ref(dst)
+
+
+class Circuit(nn.Module):
+    """Named blocks and the wires between them.
+
+    Args:
+        blocks: block name -> block.
+        wires: ``"src.output -> dst.input"`` strings or ``(src, dst)`` pairs.
+        constants: ``"dst.input"`` -> value (a float, a tensor of the port's shape, or
+            ``[B, *shape]``) for inputs held constant.
+        disconnected: inputs deliberately left unconnected; they read zero (section 4.4
+            disconnects the CPGs' sensory input to hold a pattern fixed).
+
+    Raises:
+        WiringError: an unknown block or port, a shape mismatch, an input wired twice, an
+            unconnected input, or an algebraic loop.
+    """
+
+    def __init__(
+        self,
+        blocks: Mapping[str, Block],
+        wires: Iterable[str | tuple] = (),
+        constants: Mapping[str, float | Tensor] | None = None,
+        disconnected: Iterable[str] = (),
+    ) -> None:
+        super().__init__()
+        for name, block in blocks.items():
+            if not name.isidentifier():
+                raise WiringError(f"block name {name!r} must be a Python identifier")
+            if not isinstance(block, Block):
+                raise WiringError(f"block {name!r} is a {type(block).__name__}, not a neurobody Block")
+        self.blocks = nn.ModuleDict(dict(blocks))
+        self._sources: dict[PortRef, PortRef] = {}
+        self._constants: dict[PortRef, str] = {}
+        self._disconnected: set[PortRef] = set()
+        for wire in wires:
+            src, dst = _parse_wire(wire)
+            self._check_port(src, "output", f"wire {src} -> {dst}")
+            self._check_port(dst, "input", f"wire {src} -> {dst}")
+            s_shape = self._port(src, "output").shape
+            d_shape = self._port(dst, "input").shape
+            if s_shape != d_shape:
+                raise WiringError(f"wire {src} -> {dst}: shape {s_shape} does not match {d_shape}")
+            self._claim(dst)
+            self._sources[dst] = src
+        for i, (ref, value) in enumerate((constants or {}).items()):
+            dst = parse_ref(ref)
+            self._check_port(dst, "input", f"constant for {dst}")
+            self._claim(dst)
+            shape = self._port(dst, "input").shape
+            t = torch.as_tensor(value).to(torch.float64)
+            if t.shape != () and t.shape != shape and t.shape[1:] != shape:
+                raise WiringError(f"constant for {dst} has shape {tuple(t.shape)}, expected {shape} or [B, *{shape}]")
+            buffer = f"_const{i}"
+            self.register_buffer(buffer, t)
+            self._constants[dst] = buffer
+        for ref in disconnected:
+            dst = parse_ref(ref)
+            self._check_port(dst, "input", f"disconnected input {dst}")
+            self._claim(dst)
+            self._disconnected.add(dst)
+        missing = [
+            str(PortRef(b, p.name))
+            for b, block in self.blocks.items()
+            for p in block.input_ports
+            if PortRef(b, p.name) not in self._sources
+            and PortRef(b, p.name) not in self._constants
+            and PortRef(b, p.name) not in self._disconnected
+        ]
+        if missing:
+            raise WiringError(
+                f"unconnected input(s): {', '.join(missing)}; wire them, set a constant, or mark them disconnected"
+            )
+        self._layout()
+        self._order = self._feedthrough_order()
+
+    # -- construction helpers ------------------------------------------------------------------
+    def _port(self, ref: PortRef, kind: str) -> Port:
+        return self.blocks[ref.block].ports(kind)[ref.port]
+
+    def _check_port(self, ref: PortRef, kind: str, where: str) -> None:
+        if ref.block not in self.blocks:
+            raise WiringError(f"{where}: no block {ref.block!r} (blocks: {', '.join(self.blocks)})")
+        ports = self.blocks[ref.block].ports(kind)
+        if ref.port not in ports:
+            raise WiringError(
+                f"{where}: block {ref.block!r} has no {kind} {ref.port!r} ({kind}s: {', '.join(ports) or 'none'})"
+            )
+
+    def _claim(self, dst: PortRef) -> None:
+        if dst in self._sources or dst in self._constants or dst in self._disconnected:
+            raise WiringError(f"input {dst} is connected more than once")
+
+    def _layout(self) -> None:
+        cont: list[_Slot] = []
+        disc: list[_Slot] = []
+        oc = od = 0
+        for b, block in self.blocks.items():
+            for p in block.state_ports:
+                size = math.prod(p.shape)
+                if p.discrete:
+                    disc.append(_Slot(b, p.name, p.shape, od, size))
+                    od += size
+                else:
+                    cont.append(_Slot(b, p.name, p.shape, oc, size))
+                    oc += size
+        self._cont, self._disc = cont, disc
+        self.n_continuous, self.n_discrete = oc, od
+        self._update_blocks = [b for b, block in self.blocks.items() if block.has_update]
+
+    def _feedthrough_order(self) -> list[str]:
+        """Blocks with feedthrough outputs, sources before the blocks that read them."""
+        ft = {b for b, block in self.blocks.items() if any(p.feedthrough for p in block.output_ports)}
+        deps: dict[str, set[str]] = {b: set() for b in ft}
+        for dst, src in self._sources.items():
+            if dst.block in ft and self._port(src, "output").feedthrough:
+                deps[dst.block].add(src.block)
+        order: list[str] = []
+        state: dict[str, int] = {}
+
+        def visit(b: str, path: list[str]) -> None:
+            if state.get(b) == 2:
+                return
+            if state.get(b) == 1:
+                cycle = path[path.index(b) :] + [b]
+                raise WiringError(f"algebraic loop through feedthrough outputs: {' -> '.join(reversed(cycle))}")
+            state[b] = 1
+            for d in sorted(deps[b]):
+                visit(d, path + [b])
+            state[b] = 2
+            order.append(b)
+
+        for b in self.blocks:
+            if b in ft:
+                visit(b, [])
+        return order
+
+    # -- state ---------------------------------------------------------------------------------
+    def initial_state(
+        self, batch: int, dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu"
+    ) -> TensorDict:
+        """The paper's initial state of every block for ``batch`` systems, as a TensorDict ``[B]``.
+
+        States that start at their input's value (filters) are set from one evaluation of the
+        circuit at the blocks' own initial states.
+        """
+        device = torch.device(device)
+        self.to(dtype=dtype, device=device)
+        self.check_batch(batch)
+        raw = {b: block.initial_state(batch, dtype, device) for b, block in self.blocks.items()}
+        self._check_state_shapes(raw, batch)
+        yc, yd = self._pack_views(raw, batch, dtype, device)
+        views = self.unpack(yc, yd)
+        outputs = self.evaluate(views)
+        refined = {
+            b: block.refine_initial_state(views[b], self.inputs_of(b, outputs, batch)) for b, block in self.blocks.items()
+        }
+        self._check_state_shapes(refined, batch)
+        return TensorDict(
+            {b: TensorDict(s, batch_size=[batch]) for b, s in refined.items() if s}, batch_size=[batch], device=device
+        )
+
+    def check_batch(self, batch: int) -> None:
+        """Raise when a per-batch-element parameter or constant does not match ``batch``."""
+        for b, block in self.blocks.items():
+            for name, size in block.parameter_batch_sizes().items():
+                if size not in (1, batch):
+                    raise ValueError(f"parameter {b}.{name} has batch size {size}, but the state has batch {batch}")
+        for ref, buf in self._constants.items():
+            t = getattr(self, buf)
+            if t.dim() > len(self._port(ref, "input").shape) and t.shape[0] not in (1, batch):
+                raise ValueError(f"constant for {ref} has batch size {t.shape[0]}, but the state has batch {batch}")
+
+    def _check_state_shapes(self, states: Mapping[str, Mapping[str, Tensor]], batch: int) -> None:
+        for b, block in self.blocks.items():
+            for p in block.state_ports:
+                if p.name not in states[b]:
+                    raise ValueError(f"block {b!r} gave no initial value for its state {p.name!r}")
+                got = tuple(states[b][p.name].shape)
+                if got != (batch, *p.shape):
+                    raise ValueError(f"state {b}.{p.name} has shape {got}, expected {(batch, *p.shape)}")
+
+    def pack(self, state: TensorDict) -> tuple[Tensor, Tensor]:
+        """The flat ``(yc, yd)`` tensors of a state TensorDict."""
+        batch = int(state.batch_size[0])
+        self._check_state_shapes({b: state.get(b, {}) for b in self.blocks}, batch)
+        return self._pack_views(state, batch, self._dtype_of(state), state.device)
+
+    @staticmethod
+    def _dtype_of(state: TensorDict) -> torch.dtype:
+        return next(iter(state.values(include_nested=True, leaves_only=True))).dtype
+
+    def _pack_views(self, state, batch: int, dtype, device) -> tuple[Tensor, Tensor]:
+        def cat(slots: list[_Slot]) -> Tensor:
+            if not slots:
+                return torch.zeros(batch, 0, dtype=dtype, device=device)
+            return torch.cat([state[s.block][s.port].reshape(batch, s.size) for s in slots], dim=1)
+
+        return cat(self._cont), cat(self._disc)
+
+    def unpack(self, yc: Tensor, yd: Tensor) -> Views:
+        """Named views ``{block: {port: [B, *shape]}}`` into the flat tensors (no copy)."""
+        views: Views = {b: {} for b in self.blocks}
+        batch = yc.shape[0]
+        for slots, y in ((self._cont, yc), (self._disc, yd)):
+            for s in slots:
+                views[s.block][s.port] = y[:, s.offset : s.offset + s.size].view(batch, *s.shape)
+        return views
+
+    def to_tensordict(self, yc: Tensor, yd: Tensor) -> TensorDict:
+        """The state TensorDict (a copy) of flat tensors."""
+        batch = yc.shape[0]
+        views = self.unpack(yc, yd)
+        return TensorDict(
+            {b: TensorDict({k: v.clone() for k, v in s.items()}, batch_size=[batch]) for b, s in views.items() if s},
+            batch_size=[batch],
+            device=yc.device,
+        )
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def inputs_of(self, block: str, outputs: Mapping[str, Mapping[str, Tensor]], batch: int) -> dict[str, Tensor]:
+        """The inputs of ``block`` given the outputs computed so far."""
+        result: dict[str, Tensor] = {}
+        for p in self.blocks[block].input_ports:
+            ref = PortRef(block, p.name)
+            if ref in self._sources:
+                src = self._sources[ref]
+                result[p.name] = outputs[src.block][src.port]
+            elif ref in self._constants:
+                c = getattr(self, self._constants[ref])
+                result[p.name] = c.expand(batch, *p.shape)
+            else:
+                result[p.name] = torch.zeros((), dtype=self._any_dtype(outputs), device=self._any_device(outputs)).expand(
+                    batch, *p.shape
+                )
+        return result
+
+    @staticmethod
+    def _any_dtype(outputs) -> torch.dtype:
+        for o in outputs.values():
+            for v in o.values():
+                return v.dtype
+        return torch.float64
+
+    @staticmethod
+    def _any_device(outputs) -> torch.device:
+        for o in outputs.values():
+            for v in o.values():
+                return v.device
+        return torch.device("cpu")
+
+    def evaluate(self, views: Views) -> dict[str, dict[str, Tensor]]:
+        """Every block's outputs at the state ``views``."""
+        batch = next(v for s in views.values() for v in s.values()).shape[0]
+        outputs = {b: dict(block.state_output(views[b])) for b, block in self.blocks.items()}
+        for b in self._order:
+            outputs[b].update(self.blocks[b].output(views[b], self.inputs_of(b, outputs, batch)))
+        return outputs
+
+    def derivative(self, yc: Tensor, yd: Tensor) -> Tensor:
+        """d(yc)/dt: the packed derivative of the continuous state (one RHS evaluation)."""
+        views = self.unpack(yc, yd)
+        outputs = self.evaluate(views)
+        batch = yc.shape[0]
+        per_block = {
+            b: block.derivative(views[b], self.inputs_of(b, outputs, batch))
+            for b, block in self.blocks.items()
+            if any(not p.discrete for p in block.state_ports)
+        }
+        if not self._cont:
+            return torch.zeros_like(yc)
+        return torch.cat([per_block[s.block][s.port].reshape(batch, s.size) for s in self._cont], dim=1)
+
+    def update(
+        self, yc0: Tensor, yd0: Tensor, yc1: Tensor, yd1: Tensor, t: Tensor, dt: float
+    ) -> tuple[Tensor, Tensor, dict[str, Event]]:
+        """Run the discrete updates after a step from ``(yc0, yd0)`` at ``t`` to ``(yc1, yd1)``."""
+        if not self._update_blocks:
+            return yc1, yd1, {}
+        before, after = self.unpack(yc0, yd0), self.unpack(yc1, yd1)
+        out0, out1 = self.evaluate(before), self.evaluate(after)
+        batch = yc0.shape[0]
+        changed: dict[str, dict[str, Tensor]] = {}
+        events: dict[str, Event] = {}
+        for b in self._update_blocks:
+            new, ev = self.blocks[b].update(
+                before[b], after[b], self.inputs_of(b, out0, batch), self.inputs_of(b, out1, batch), t, dt
+            )
+            if new:
+                changed[b] = new
+            for name, e in ev.items():
+                events[f"{b}.{name}"] = e
+        if not changed:
+            return yc1, yd1, events
+
+        def repack(slots: list[_Slot], y: Tensor) -> Tensor:
+            if not any(s.block in changed and s.port in changed[s.block] for s in slots):
+                return y
+            parts = [
+                (changed[s.block][s.port] if s.block in changed and s.port in changed[s.block] else after[s.block][s.port])
+                for s in slots
+            ]
+            return torch.cat([p.reshape(batch, -1) for p in parts], dim=1)
+
+        return repack(self._cont, yc1), repack(self._disc, yd1), events
+
+    def read(self, keys: Iterable[PortRef], yc: Tensor, yd: Tensor) -> dict[PortRef, Tensor]:
+        """The values of state or output ports ``keys`` at ``(yc, yd)`` (state ports first)."""
+        views = self.unpack(yc, yd)
+        outputs = None
+        result: dict[PortRef, Tensor] = {}
+        for ref in keys:
+            if ref.port in views.get(ref.block, {}):
+                result[ref] = views[ref.block][ref.port]
+            else:
+                if outputs is None:
+                    outputs = self.evaluate(views)
+                result[ref] = outputs[ref.block][ref.port]
+        return result
+
+    def resolve(self, key: str | tuple[str, str] | PortRef) -> tuple[PortRef, tuple[int, ...]]:
+        """Check a record key (a state or output port) and return it with its shape."""
+        ref = parse_ref(key)
+        if ref.block not in self.blocks:
+            raise KeyError(f"no block {ref.block!r} to record (blocks: {', '.join(self.blocks)})")
+        block = self.blocks[ref.block]
+        for kind in ("state", "output"):
+            if ref.port in block.ports(kind):
+                return ref, block.ports(kind)[ref.port].shape
+        names = sorted(set(block.ports("state")) | set(block.ports("output")))
+        raise KeyError(f"block {ref.block!r} has no state or output {ref.port!r} (has: {', '.join(names)})")
+
+    def locate_nonfinite(self, yc: Tensor, yd: Tensor) -> tuple[str, list[int]] | None:
+        """The first state port holding NaN or Inf, and the batch elements affected."""
+        for b, s in self.unpack(yc, yd).items():
+            for k, v in s.items():
+                bad = ~torch.isfinite(v.reshape(v.shape[0], -1)).all(dim=1)
+                if bool(bad.any()):
+                    return f"{b}.{k}", bad.nonzero().flatten().tolist()
+        return None
+
+    def describe(self) -> dict:
+        """A JSON-able description of the blocks and wiring (saved beside a run)."""
+        return {
+            "blocks": {b: type(block).__name__ for b, block in self.blocks.items()},
+            "wires": [f"{s} -> {d}" for d, s in self._sources.items()],
+            "constants": [str(r) for r in self._constants],
+            "disconnected": [str(r) for r in sorted(self._disconnected, key=str)],
+        }
+
