@@ -10,8 +10,8 @@ value per unit or ``(N, 2 * N)`` for a weight matrix; the tensors it carries are
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import torch
 from torch import Tensor, nn
@@ -77,16 +77,14 @@ def as_parameter(value: float | Tensor, name: str, units: int | None = None) -> 
     shared by the batch. The batch size is checked against the state when a circuit starts.
     """
     # float64 whatever torch's default: a float32 round trip would perturb the paper's constants.
-    t = torch.as_tensor(value).to(torch.float64)
+    t = torch.as_tensor(value, dtype=torch.float64)
     if t.dim() == 0:
         return t
     if t.dim() == 1:
         return t.reshape(-1, 1)
     if t.dim() == 2 and units is not None and t.shape[1] == units:
         return t
-    raise ValueError(
-        f"parameter {name!r} has shape {tuple(t.shape)}: expected a scalar, [B] or [B, {units}]"
-    )
+    raise ValueError(f"parameter {name!r} has shape {tuple(t.shape)}: expected a scalar, [B] or [B, {units}]")
 
 
 class Block(nn.Module):

@@ -226,9 +226,11 @@ class Circuit(nn.Module):
         views = self.unpack(yc, yd)
         outputs = self.evaluate(views)
         refined = {
-            b: block.refine_initial_state(views[b], self.inputs_of(b, outputs, batch)) for b, block in self.blocks.items()
+            b: block.refine_initial_state(views[b], self.inputs_of(b, outputs, batch))
+            for b, block in self.blocks.items()
         }
         self._check_state_shapes(refined, batch)
+        self.check_shapes(*self._pack_views(refined, batch, dtype, device))
         return TensorDict(
             {b: TensorDict(s, batch_size=[batch]) for b, s in refined.items() if s}, batch_size=[batch], device=device
         )
@@ -303,9 +305,9 @@ class Circuit(nn.Module):
                 c = getattr(self, self._constants[ref])
                 result[p.name] = c.expand(batch, *p.shape)
             else:
-                result[p.name] = torch.zeros((), dtype=self._any_dtype(outputs), device=self._any_device(outputs)).expand(
-                    batch, *p.shape
-                )
+                result[p.name] = torch.zeros(
+                    (), dtype=self._any_dtype(outputs), device=self._any_device(outputs)
+                ).expand(batch, *p.shape)
         return result
 
     @staticmethod
@@ -344,6 +346,29 @@ class Circuit(nn.Module):
             return torch.zeros_like(yc)
         return torch.cat([per_block[s.block][s.port].reshape(batch, s.size) for s in self._cont], dim=1)
 
+    def check_shapes(self, yc: Tensor, yd: Tensor) -> None:
+        """Evaluate once and check every output and derivative against its declared shape."""
+        views = self.unpack(yc, yd)
+        batch = yc.shape[0]
+        outputs = self.evaluate(views)
+        for b, block in self.blocks.items():
+            for p in block.output_ports:
+                got = outputs[b].get(p.name)
+                if got is None:
+                    raise ValueError(f"block {b!r} did not compute its output {p.name!r}")
+                if tuple(got.shape) != (batch, *p.shape):
+                    raise ValueError(f"output {b}.{p.name} has shape {tuple(got.shape)}, declared {(batch, *p.shape)}")
+            d = block.derivative(views[b], self.inputs_of(b, outputs, batch))
+            for p in block.state_ports:
+                if p.discrete:
+                    continue
+                if p.name not in d:
+                    raise ValueError(f"block {b!r} gave no derivative for its state {p.name!r}")
+                if tuple(d[p.name].shape) != (batch, *p.shape):
+                    raise ValueError(
+                        f"derivative of {b}.{p.name} has shape {tuple(d[p.name].shape)}, declared {(batch, *p.shape)}"
+                    )
+
     def update(
         self, yc0: Tensor, yd0: Tensor, yc1: Tensor, yd1: Tensor, t: Tensor, dt: float
     ) -> tuple[Tensor, Tensor, dict[str, Event]]:
@@ -370,7 +395,11 @@ class Circuit(nn.Module):
             if not any(s.block in changed and s.port in changed[s.block] for s in slots):
                 return y
             parts = [
-                (changed[s.block][s.port] if s.block in changed and s.port in changed[s.block] else after[s.block][s.port])
+                (
+                    changed[s.block][s.port]
+                    if s.block in changed and s.port in changed[s.block]
+                    else after[s.block][s.port]
+                )
                 for s in slots
             ]
             return torch.cat([p.reshape(batch, -1) for p in parts], dim=1)
@@ -420,4 +449,3 @@ class Circuit(nn.Module):
             "constants": [str(r) for r in self._constants],
             "disconnected": [str(r) for r in sorted(self._disconnected, key=str)],
         }
-

@@ -7,7 +7,8 @@ friendly. The paper integrates neurons and body together with RK4 (section 4.1).
 
 from __future__ import annotations
 
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 from torch import Tensor
 
