@@ -121,7 +121,7 @@ class Circuit(nn.Module):
             self._check_port(dst, "input", f"constant for {dst}")
             self._claim(dst)
             shape = self._port(dst, "input").shape
-            t = torch.as_tensor(value).to(torch.float64)
+            t = torch.as_tensor(value, dtype=torch.float64)
             if t.shape != () and t.shape != shape and t.shape[1:] != shape:
                 raise WiringError(f"constant for {dst} has shape {tuple(t.shape)}, expected {shape} or [B, *{shape}]")
             buffer = f"_const{i}"

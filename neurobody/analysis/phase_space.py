@@ -1,0 +1,101 @@
+"""Phase-space tools on the torus of phase differences (section 4.2, Figures 3-4).
+
+Phases are in radians, wrapped to ``[-pi, pi)``. Everything here works on plain tensors so it
+applies to any recorded run (events of the phase monitor, or samples of ``phase.phi``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor
+
+__all__ = [
+    "wrap",
+    "torus_distance",
+    "circular_mean",
+    "phase_grid",
+    "cluster_points",
+    "density_map",
+    "last_points",
+]
+
+
+def wrap(phi: Tensor) -> Tensor:
+    """Wrap angles to ``[-pi, pi)``."""
+    return torch.remainder(phi + math.pi, 2 * math.pi) - math.pi
+
+
+def torus_distance(a: Tensor, b: Tensor) -> Tensor:
+    """Euclidean distance on the torus between points ``[..., d]`` (per axis min(|d|, 2pi - |d|))."""
+    d = wrap(a - b).abs()
+    return torch.linalg.vector_norm(d, dim=-1)
+
+
+def circular_mean(phi: Tensor, dim: int = 0) -> Tensor:
+    """The circular mean of angles along ``dim``."""
+    return torch.atan2(torch.sin(phi).mean(dim), torch.cos(phi).mean(dim))
+
+
+def phase_grid(size: int, xi: float = 0.01, seed: int = 0, n_oscillators: int = 3) -> Tensor:
+    """Figure 4's initial phases: a uniform ``size`` x ``size`` grid over the torus of
+    (phi_12, phi_13), each point moved by a small Gaussian deviation of standard deviation ``xi``.
+
+    Returns ``[size**2, n_oscillators]`` initial phases (oscillator 1 at 0, the others at phi_1j;
+    for more than 3 oscillators the extra ones start at 0 too).
+    """
+    if size < 1:
+        raise ValueError(f"grid size must be >= 1, got {size}")
+    axis = -math.pi + (torch.arange(size, dtype=torch.float64) + 0.5) * (2 * math.pi / size)
+    g12, g13 = torch.meshgrid(axis, axis, indexing="ij")
+    gen = torch.Generator().manual_seed(seed)
+    dev = xi * torch.randn(size * size, 2, generator=gen, dtype=torch.float64)
+    phases = torch.zeros(size * size, n_oscillators, dtype=torch.float64)
+    phases[:, 1] = g12.flatten()
+    phases[:, 2] = g13.flatten()
+    phases[:, 1:3] = wrap(phases[:, 1:3] + dev)
+    return phases
+
+
+def cluster_points(points: Tensor, radius: float = 0.3) -> list[dict]:
+    """Greedy clusters of points ``[M, d]`` on the torus: each point joins the first cluster
+    whose centre lies within ``radius``; centres are circular means. Sorted by size."""
+    clusters: list[dict] = []
+    members: list[list[int]] = []
+    for i, p in enumerate(points):
+        for c, idx in zip(clusters, members, strict=True):
+            if float(torus_distance(p, c["center"])) < radius:
+                idx.append(i)
+                c["center"] = circular_mean(points[idx], dim=0)
+                break
+        else:
+            clusters.append({"center": p.clone()})
+            members.append([i])
+    out = [
+        {"center": [float(v) for v in c["center"]], "count": len(idx), "members": idx}
+        for c, idx in zip(clusters, members, strict=True)
+    ]
+    return sorted(out, key=lambda c: -c["count"])
+
+
+def density_map(points: Tensor, bins: int = 40) -> Tensor:
+    """A ``bins`` x ``bins`` histogram of 2-D torus points over ``[-pi, pi)^2`` (Figure 4B)."""
+    idx = ((wrap(points[:, :2]) + math.pi) / (2 * math.pi) * bins).long().clamp_(0, bins - 1)
+    flat = idx[:, 0] * bins + idx[:, 1]
+    return torch.bincount(flat, minlength=bins * bins).reshape(bins, bins)
+
+
+def last_points(batch: Tensor, values: Tensor, n_systems: int, k: int = 1) -> tuple[Tensor, Tensor]:
+    """The last ``k`` event values of each system (``[n_systems, k, d]``) and, per system, the
+    circular spread of those ``k`` points (the largest torus distance from their mean; NaN when
+    a system has fewer than ``k`` events)."""
+    d = values.shape[-1]
+    out = torch.full((n_systems, k, d), float("nan"), dtype=values.dtype)
+    for b in range(n_systems):
+        v = values[batch == b]
+        if len(v):
+            out[b, -min(k, len(v)) :] = v[-k:]
+    mean = circular_mean(out, dim=1)
+    spread = torus_distance(out, mean[:, None]).amax(dim=1)
+    return out, spread

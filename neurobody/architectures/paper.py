@@ -1,0 +1,198 @@
+"""The architecture of Shim & Husbands (2015), Figure 1, as a circuit builder.
+
+One CPG, SAM, alpha motor neuron and muscle per degree of freedom; the afferents of every muscle
+reach every alpha neuron (eq 17, the red connections), each CPG gets its own muscle's Ia, II and
+Ib through its SAM (eq 4, the blue connections); a performance measure drives the bifurcation
+controller (eqs 8-10), whose z sets every CPG's chaoticity; reflex plasticity (eqs 11-12) learns
+the alpha neurons' afferent weights in the stable regime. Everything is built from the public
+blocks, so ``docs/tutorial_circuit.md`` composes the same circuit by hand.
+
+The paper is under-specified or fails as printed in places; every reading is a field of
+:class:`PaperConfig`, whose defaults are the working configuration, while
+:meth:`PaperConfig.printed` gives the model as printed (see ``docs/paper_gaps.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+from torch import Tensor
+
+from ..block import as_parameter
+from ..blocks import (
+    CPG,
+    SAM,
+    AlphaMotorNeuron,
+    BifurcationController,
+    LandscapePerformance,
+    MuscleAfferents,
+    PhaseMonitor,
+    ReflexPlasticity,
+    SpeedPerformance,
+)
+from ..blocks.bifurcation import z_of_mu
+from ..blocks.constants import EPS_STABLE, PERIOD
+from ..blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS
+from ..body import NativeBody
+from ..circuit import Circuit
+
+__all__ = ["PaperConfig", "paper_circuit", "paper_wires"]
+
+
+@dataclass(frozen=True)
+class PaperConfig:
+    """Every parameter and reading of the paper's neural system (the paper's values by default).
+
+    Structural readings (fixed per circuit):
+        ib_sign: the sign of S^Ib in the SAM's raw signal (eq 4 prints +1). Default -1: only a
+            negative net length feedback gives the paper's landscape (autogenic Ib inhibition).
+        amplitude: eq (6)'s amplitude, ``"rms"`` (the text: root of the mean square) or
+            ``"abs"`` (the printed sqrt((I - Ibar)^2) = |I - Ibar|).
+        ed_rule: eq (10), ``"text"`` (E_d falls five times slower than it rises) or
+            ``"printed"`` (the printed Heaviside, which does the opposite).
+        phase_definition: ``"angle"`` (wrap(atan2(y, x) + phase_offset) of the centred CPG
+            state) or ``"timing"`` (from interpolated zero-phase crossing times).
+        learning_target: the error of eq (11) relative to ``"alpha"`` (printed) or to the CPG
+            ``"drive"`` x^cpg.
+        performance: ``"landscape"`` (eqs 20-23, phase-space Gaussians) or ``"speed"``
+            (eqs 24-25, the low-passed centre-of-mass speed).
+
+    Numeric parameters may be floats or per-batch tensors ``[B]`` (a sweep in one batch);
+    ``learning`` = 0 switches reflex learning off (the basic system), 1 on.
+    """
+
+    tau: float | Tensor = 1.0
+    period: float = PERIOD
+    spindle_weight: float | Tensor = 0.6
+    ib_sign: float = -1.0
+    amplitude: str = "rms"
+    g: float | Tensor = 0.1
+    reference_length: float | Tensor = 1.0
+    scale_length: float | Tensor = 1.0
+    ed_rule: str = "text"
+    initial_ed: float | Tensor = 0.1
+    eps_stable: float = EPS_STABLE
+    learning: float | Tensor = 1.0
+    learning_target: str = "alpha"
+    phase_definition: str = "angle"
+    phase_offset: float = math.pi
+    performance: str = "landscape"
+    centers: tuple[tuple[float, ...], ...] = PAPER_CENTERS
+    heights: tuple[float, ...] = PAPER_HEIGHTS
+    variance: float = 0.4
+    speed_scale: float | Tensor = 1.0
+    hold_pattern: bool = False
+    #: hold the bifurcation parameter at this value (float or ``[B]``) instead of running the
+    #: controller: Figure 4's landscape is mu = 0, Figure 3 sweeps it. No controller and no
+    #: performance block are built then.
+    fixed_mu: float | Tensor | None = None
+    #: the step recipes use with this configuration (the paper's is 0.001)
+    dt: float = 0.01
+    #: the body's anchor distance in units of the rest length (1 = the printed geometry)
+    prestretch: float = 2.0
+
+    @classmethod
+    def printed(cls, **changes) -> PaperConfig:
+        """The model exactly as printed: muscles at rest at the centre, +Ib in eq (4), |.| in
+        eq (6), eq (10)'s printed Heaviside, dt = 0.001. It does not work (the mass never moves);
+        it is here to show that."""
+        return replace(cls(ib_sign=1.0, amplitude="abs", ed_rule="printed", dt=0.001, prestretch=1.0), **changes)
+
+    def with_(self, **changes) -> PaperConfig:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+    def summary(self) -> dict:
+        """JSON-able fields (tensors as lists) for run metadata."""
+        return {k: (v.tolist() if isinstance(v, Tensor) else v) for k, v in asdict(self).items()}
+
+
+def paper_wires(config: PaperConfig) -> list[str]:
+    """The wires of Figure 1 between the blocks named as in :func:`paper_circuit`."""
+    wires = [
+        "body.length -> afferents.length",
+        "body.velocity -> afferents.velocity",
+        "afferents.ia -> sam.ia",
+        "afferents.ii -> sam.ii",
+        "body.ib -> sam.ib",
+        "cpg.x -> alpha.drive",
+        "afferents.afferents -> alpha.afferents",
+        "plasticity.weights -> alpha.weights",
+        "alpha.alpha -> body.command",
+        "cpg.x -> phase.x",
+        "cpg.y -> phase.y",
+        "afferents.afferents -> plasticity.afferents",
+        ("alpha.alpha" if config.learning_target == "alpha" else "cpg.x") + " -> plasticity.target",
+    ]
+    if not config.hold_pattern:
+        wires.append("sam.I -> cpg.I")
+    if config.fixed_mu is not None:
+        return wires
+    wires += ["controller.z -> cpg.z", "controller.mu -> plasticity.mu", "performance.E -> controller.E"]
+    if config.performance == "landscape":
+        wires += ["phase.phi -> performance.phi", "phase.valid -> performance.valid"]
+    else:
+        wires.append("body.com_vel -> performance.com_vel")
+    return wires
+
+
+def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_phase: float | Tensor = 0.0) -> Circuit:
+    """The paper's architecture around a native ``body`` with N muscles.
+
+    Args:
+        body: a :class:`~neurobody.body.NativeBody` (e.g. ``bodies.MassSpring``).
+        config: the parameters and readings; :class:`PaperConfig` () by default.
+        initial_phase: each CPG's starting phase on the isolated limit cycle: a float, ``[B]`` or
+            ``[B, N]`` (Figure 4's grid passes ``[B, N]``).
+
+    Returns:
+        A circuit with blocks ``body, afferents, sam, cpg, alpha, plasticity, controller, phase,
+        performance``. With ``config.hold_pattern`` the CPGs' sensory input is disconnected
+        (section 4.4), so the phase pattern is held while the reflexes learn.
+    """
+    config = config or PaperConfig()
+    for name, value, options in (
+        ("learning_target", config.learning_target, ("alpha", "drive")),
+        ("performance", config.performance, ("landscape", "speed")),
+    ):
+        if value not in options:
+            raise ValueError(f"PaperConfig.{name} must be one of {options}, got {value!r}")
+    n = body.n_muscles
+    tau_h = 5 * config.period
+    if config.performance == "landscape":
+        if len(config.centers[0]) != n - 1:
+            raise ValueError(
+                f"the landscape has {len(config.centers[0])}-D centers but {n} muscles give {n - 1} phase differences;"
+                " pass centers of that dimension or use performance='speed'"
+            )
+        performance = LandscapePerformance(
+            centers=config.centers, heights=config.heights, variance=config.variance, tau_e=5 * config.period
+        )
+    else:
+        performance = SpeedPerformance(dim=body.com_dim, tau_e=5 * config.period, scale=config.speed_scale)
+    blocks = {
+        "body": body,
+        "afferents": MuscleAfferents(n, reference_length=config.reference_length, scale_length=config.scale_length),
+        "sam": SAM(
+            n, tau_h=tau_h, ib_sign=config.ib_sign, spindle_weight=config.spindle_weight, amplitude=config.amplitude
+        ),
+        "cpg": CPG(n, tau=config.tau, initial_phase=initial_phase, phase_offset=config.phase_offset),
+        "alpha": AlphaMotorNeuron(n, g=config.g),
+        "plasticity": ReflexPlasticity(
+            n, tau_h=tau_h, tau_eta=config.period, eps_stable=config.eps_stable, gain=config.learning
+        ),
+        "phase": PhaseMonitor(n, definition=config.phase_definition, offset=config.phase_offset),
+    }
+    constants: dict[str, float | Tensor] = {}
+    if config.fixed_mu is None:
+        blocks["controller"] = BifurcationController(
+            period=config.period, eps_stable=config.eps_stable, ed_rule=config.ed_rule, initial_ed=config.initial_ed
+        )
+        blocks["performance"] = performance
+    else:
+        mu = as_parameter(config.fixed_mu, "fixed_mu")
+        constants["cpg.z"] = z_of_mu(mu, config.eps_stable)
+        constants["plasticity.mu"] = mu
+    disconnected = ["cpg.I"] if config.hold_pattern else []
+    return Circuit(blocks, paper_wires(config), constants=constants, disconnected=disconnected)

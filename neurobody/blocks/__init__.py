@@ -1,0 +1,55 @@
+"""The neural building blocks of Shim & Husbands (2015), one module per block family.
+
+* :mod:`.cpg` -- extended BVP oscillators, eqs (1)-(3), and their limit cycle;
+* :mod:`.sam` -- the sensor adaptation module, eqs (4)-(7);
+* :mod:`.bifurcation` -- performance-driven bifurcation, eqs (8)-(10);
+* :mod:`.plasticity` -- reflex weight learning, eqs (11)-(12);
+* :mod:`.motor` -- alpha motor neurons, eq (17);
+* :mod:`.afferents` -- spindle afferents, eqs (18)-(19), and the Golgi tendon organ signal;
+* :mod:`.performance` -- the phase landscape, eqs (20)-(23), and the speed, eqs (24)-(25);
+* :mod:`.phase` -- phase differences of the CPGs (section 4.1);
+* :mod:`.filters` -- low-pass filters (every running average);
+* :mod:`.constants` -- the paper's constants.
+"""
+
+from .afferents import MuscleAfferents, golgi_tension
+from .bifurcation import BifurcationController
+from .constants import EPS_COUPLING, EPS_STABLE, P_BVP, PERIOD, X_T, Y_T, Z_CHAOTIC, Z_STABLE
+from .cpg import CPG, LimitCycle, limit_cycle, phase_angle, wrap_angle
+from .filters import LowPass, lowpass
+from .motor import AlphaMotorNeuron, homosynaptic_weights
+from .performance import PAPER_CENTERS, PAPER_HEIGHTS, LandscapePerformance, SpeedPerformance, landscape
+from .phase import PhaseMonitor
+from .plasticity import ReflexPlasticity
+from .sam import SAM
+
+__all__ = [
+    "CPG",
+    "LimitCycle",
+    "limit_cycle",
+    "phase_angle",
+    "wrap_angle",
+    "SAM",
+    "BifurcationController",
+    "ReflexPlasticity",
+    "AlphaMotorNeuron",
+    "homosynaptic_weights",
+    "MuscleAfferents",
+    "golgi_tension",
+    "LandscapePerformance",
+    "SpeedPerformance",
+    "landscape",
+    "PAPER_CENTERS",
+    "PAPER_HEIGHTS",
+    "PhaseMonitor",
+    "LowPass",
+    "lowpass",
+    "PERIOD",
+    "EPS_STABLE",
+    "EPS_COUPLING",
+    "P_BVP",
+    "X_T",
+    "Y_T",
+    "Z_STABLE",
+    "Z_CHAOTIC",
+]

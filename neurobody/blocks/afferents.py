@@ -1,0 +1,44 @@
+"""Muscle spindle afferents, eqs (18)-(19), and the Golgi tendon organ signal of section 3.2."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ..block import Block, Port, TensorMap, check_positive, register_parameters
+from ._checks import check_count
+
+__all__ = ["MuscleAfferents", "golgi_tension"]
+
+
+def golgi_tension(stiffness: Tensor, k0: Tensor | float, length: Tensor, rest_length: Tensor | float) -> Tensor:
+    """The Ib signal ``S^Ib = (k / k0) ((l - r) / r)``: the muscle's normalised tension (section 3.2)."""
+    return (stiffness / k0) * ((length - rest_length) / rest_length)
+
+
+class MuscleAfferents(Block):
+    """Group Ia and II spindle afferents of ``n`` muscles, eqs (18)-(19).
+
+    ``S^Ia = sgn(v) sqrt(|v| / scale_length)`` (stretch velocity) and ``S^II = (l -
+    reference_length) / scale_length`` (stretch). The paper uses the rest length ``r`` for both
+    (``r = 1``); with pre-stretched muscles the equilibrium length is the other reading of the
+    reference, so the two are separate parameters (float, ``[B]`` or ``[B, n]``).
+
+    Ports: inputs ``length``, ``velocity`` (n,); outputs ``ia``, ``ii`` (n,) and ``afferents``
+    (2n,), interleaved ``(Ia_1, II_1, Ia_2, II_2, ...)`` as eq (19)'s ``j = ceil(p / 2)``
+    (feedthrough).
+    """
+
+    def __init__(self, n: int, reference_length: float | Tensor = 1.0, scale_length: float | Tensor = 1.0) -> None:
+        super().__init__()
+        check_count(n=n)
+        check_positive(scale_length=scale_length)
+        register_parameters(self, n, reference_length=reference_length, scale_length=scale_length)
+        self.input_ports = (Port("length", (n,)), Port("velocity", (n,)))
+        self.output_ports = (Port("ia", (n,)), Port("ii", (n,)), Port("afferents", (2 * n,)))
+
+    def output(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        v = inputs["velocity"]
+        ia = torch.sign(v) * torch.sqrt(v.abs() / self.scale_length)
+        ii = (inputs["length"] - self.reference_length) / self.scale_length
+        return {"ia": ia, "ii": ii, "afferents": torch.stack([ia, ii], dim=-1).flatten(-2)}

@@ -1,0 +1,151 @@
+"""Performance-driven feedback bifurcation, eqs (8)-(10).
+
+The bifurcation parameter ``mu`` follows a decreasing sigmoid of the ratio of the actual to the
+desired performance, and sets the CPGs' control parameter ``z``:
+
+    z = z_stable - z_span mu H(mu - eps)                          (8)
+    tau_mu dmu/dt = -mu + G(E / E_d),  G(x) = 1 / (1 + e^(16x - 8))  (9)
+    tau_d dE_d/dt = -E_d + E                                       (10)
+
+Eq (10)'s ``tau_d`` is asymmetric; two readings (``ed_rule``):
+
+* ``"text"`` (default): the text says the desired performance decreases five-fold more slowly
+  than it increases (a ratchet), and section 4.1 gives ``tau_d = 25T = 5 tau_E``: ``tau_d =
+  tau_E`` while ``E > E_d`` (rising) and ``5 tau_E`` while ``E < E_d`` (falling).
+* ``"printed"``: ``tau_d = tau_E (4 H(dE_d/dt) + 1)``, i.e. ``5 tau_E`` while rising and ``tau_E``
+  while falling. Since ``tau_d > 0``, ``sign(dE_d/dt) = sign(E - E_d)``.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ..block import Block, Event, Port, TensorMap, check_positive, heaviside, register_parameters
+from ._checks import check_choice
+from .constants import EPS_STABLE, PERIOD, Z_STABLE
+from .crossing import crossing_fraction
+from .filters import lowpass
+
+__all__ = ["BifurcationController", "ED_RULES", "z_of_mu"]
+
+#: The readings of eq (10)'s asymmetric time constant.
+ED_RULES = ("text", "printed")
+
+
+def z_of_mu(
+    mu: Tensor,
+    eps_stable: Tensor | float = EPS_STABLE,
+    z_stable: Tensor | float = Z_STABLE,
+    z_span: Tensor | float = 0.32,
+) -> Tensor:
+    """Eq (8): ``z = z_stable - z_span mu H(mu - eps_stable)`` (``z_stable`` while stable)."""
+    mu = torch.as_tensor(mu)
+    return z_stable - z_span * mu * heaviside(mu - eps_stable)
+
+
+class BifurcationController(Block):
+    """The bifurcation parameter ``mu`` and the desired performance ``E_d``, eqs (8)-(10).
+
+    Args:
+        period: the CPG period ``T`` the default time constants are based on (> 0).
+        tau_mu: the time constant of eq (9) (> 0; default ``T``).
+        tau_e: ``tau_E`` of eq (10) (> 0; default ``5T``).
+        eps_stable: the threshold ``epsilon`` of eq (8) (> 0).
+        z_stable: ``z`` in the stable regime (0.73).
+        z_span: how far ``z`` drops at ``mu = 1`` (0.32, down to 0.41).
+        steepness: the slope of ``G`` (> 0; 16, centred at ``E / E_d = 1/2``).
+        ed_rule: ``"text"`` or ``"printed"``, the reading of eq (10) (see the module docstring).
+        initial_ed: ``E_d(0)`` (> 0).
+
+    Parameters may be floats or ``[B]`` tensors.
+
+    Ports: input ``E`` (1,); states ``mu``, ``E_d`` (1,); outputs ``z``, ``mu``, ``E_d`` (1,)
+    (state only).
+
+    Update: events ``"enter"`` (``mu`` fell below ``eps_stable`` during the step: the system
+    entered the stable regime) and ``"exit"`` (``mu`` rose to ``eps_stable`` or above), at the
+    linearly interpolated time, with values ``(E_d, E)`` after the step. No state changes.
+    """
+
+    has_update = True
+
+    def __init__(
+        self,
+        period: float | Tensor = PERIOD,
+        tau_mu: float | Tensor | None = None,
+        tau_e: float | Tensor | None = None,
+        eps_stable: float | Tensor = EPS_STABLE,
+        z_stable: float | Tensor = Z_STABLE,
+        z_span: float | Tensor = 0.32,
+        steepness: float | Tensor = 16.0,
+        ed_rule: str = "text",
+        initial_ed: float | Tensor = 0.1,
+    ) -> None:
+        super().__init__()
+        check_positive(period=period)
+        tau_mu = period if tau_mu is None else tau_mu
+        tau_e = 5 * period if tau_e is None else tau_e
+        check_positive(tau_mu=tau_mu, tau_e=tau_e, eps_stable=eps_stable, steepness=steepness, initial_ed=initial_ed)
+        check_choice("ed_rule", ed_rule, ED_RULES)
+        self.ed_rule = ed_rule
+        register_parameters(
+            self,
+            1,
+            tau_mu=tau_mu,
+            tau_e=tau_e,
+            eps_stable=eps_stable,
+            z_stable=z_stable,
+            z_span=z_span,
+            steepness=steepness,
+            initial_ed=initial_ed,
+        )
+        self.state_ports = (Port("mu", (1,)), Port("E_d", (1,)))
+        self.input_ports = (Port("E", (1,)),)
+        self.output_ports = tuple(Port(name, (1,), feedthrough=False) for name in ("z", "mu", "E_d"))
+
+    def sigmoid(self, ratio: Tensor) -> Tensor:
+        """``G`` of eq (9): ``1 / (1 + exp(k x - k/2))``, decreasing from 1 to 0."""
+        return torch.sigmoid(self.steepness / 2 - self.steepness * ratio)
+
+    def tau_d(self, state: TensorMap, inputs: TensorMap) -> Tensor:
+        """Eq (10)'s asymmetric time constant under the chosen ``ed_rule``."""
+        rising = heaviside(inputs["E"] - state["E_d"])
+        if self.ed_rule == "text":
+            return self.tau_e * (5.0 - 4.0 * rising)
+        return self.tau_e * (4.0 * rising + 1.0)
+
+    def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        mu, e_d, e = state["mu"], state["E_d"], inputs["E"]
+        return {
+            "mu": lowpass(mu, self.sigmoid(e / e_d), self.tau_mu),
+            "E_d": lowpass(e_d, e, self.tau_d(state, inputs)),
+        }
+
+    def state_output(self, state: TensorMap) -> dict[str, Tensor]:
+        mu = state["mu"]
+        return {"z": z_of_mu(mu, self.eps_stable, self.z_stable, self.z_span), "mu": mu, "E_d": state["E_d"]}
+
+    def initial_state(self, batch: int, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
+        zeros = torch.zeros(batch, 1, dtype=dtype, device=device)
+        return {"mu": zeros, "E_d": zeros + self.initial_ed.to(dtype=dtype, device=device)}
+
+    def update(
+        self,
+        before: TensorMap,
+        after: TensorMap,
+        inputs_before: TensorMap,
+        inputs_after: TensorMap,
+        t: Tensor,
+        dt: float,
+    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        mu0, mu1 = before["mu"][:, 0], after["mu"][:, 0]
+        eps = self.eps_stable.reshape(-1)
+        time = t + dt * crossing_fraction(mu0, mu1, eps)
+        values = torch.stack([after["E_d"][:, 0], inputs_after["E"][:, 0]], dim=1)
+        stable0, stable1 = mu0 < eps, mu1 < eps
+        events = {
+            "enter": Event(mask=~stable0 & stable1, time=time, values=values),
+            "exit": Event(mask=stable0 & ~stable1, time=time, values=values),
+        }
+        return {}, events

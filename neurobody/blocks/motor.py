@@ -1,0 +1,44 @@
+"""Alpha motor neurons, eq (17): the CPG command plus weighted spindle afferents."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ..block import Block, Port, TensorMap, register_parameters
+from ._checks import check_count
+
+__all__ = ["AlphaMotorNeuron", "homosynaptic_weights"]
+
+
+def homosynaptic_weights(n: int) -> Tensor:
+    """The basic system's reflex weights ``[n, 2n]`` (section 4.2).
+
+    ``w_ij = 1`` if ``j div 2 == i`` else 0 (0-based): each neuron receives its own muscle's Ia
+    and II afferents (interleaved as in eq 19) with unit weight.
+    """
+    check_count(n=n)
+    return (torch.arange(2 * n).div(2, rounding_mode="floor") == torch.arange(n)[:, None]).to(torch.float64)
+
+
+class AlphaMotorNeuron(Block):
+    """``n`` alpha motor neurons, eq (17): ``alpha_i = x_i^cpg + g sum_p w_ip S_p``.
+
+    Args:
+        n: number of neurons (one per muscle).
+        g: the proprioceptive gain (float, ``[B]`` or ``[B, n]``; 0.1 in section 4.1).
+
+    Ports: inputs ``drive`` (n,) (the CPG's ``x^cpg``), ``afferents`` (2n,) (eq 19's ``S``) and
+    ``weights`` (n, 2n); output ``alpha`` (n,) (feedthrough).
+    """
+
+    def __init__(self, n: int, g: float | Tensor = 0.1) -> None:
+        super().__init__()
+        check_count(n=n)
+        register_parameters(self, n, g=g)
+        self.input_ports = (Port("drive", (n,)), Port("afferents", (2 * n,)), Port("weights", (n, 2 * n)))
+        self.output_ports = (Port("alpha", (n,)),)
+
+    def output(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        reflex = torch.einsum("bij,bj->bi", inputs["weights"], inputs["afferents"])
+        return {"alpha": inputs["drive"] + self.g * reflex}

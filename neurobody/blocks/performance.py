@@ -1,0 +1,125 @@
+"""Performance signals: the phase landscape of section 4.1 (eqs 20-23) and the robots' speed (eqs 24-25)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor
+
+from ..block import Block, Port, TensorMap, check_positive, register_parameters
+from ._checks import check_count
+from .constants import PERIOD
+from .filters import lowpass
+
+__all__ = ["PAPER_CENTERS", "PAPER_HEIGHTS", "landscape", "torus_distance", "LandscapePerformance", "SpeedPerformance"]
+
+#: The peaks A, B, C, D of Figure 5 in (phi_12, phi_13).
+PAPER_CENTERS = ((-1.4, -1.3), (-1.9, 1.5), (1.5, -1.9), (1.8, 1.8))
+#: Their heights m_i.
+PAPER_HEIGHTS = (1.0, 0.8, 0.6, 0.4)
+
+
+def torus_distance(phi: Tensor, center: Tensor) -> Tensor:
+    """Eqs (21)-(22) per axis: ``min(2 pi - |phi - c|, |phi - c|)`` for phases in ``[-pi, pi]``."""
+    d = (phi - center).abs()
+    return torch.minimum(2 * math.pi - d, d)
+
+
+def landscape(phi: Tensor, centers: Tensor, heights: Tensor, variance: Tensor | float) -> Tensor:
+    """The Gaussian-mixture performance ``P`` of eq (20) on the torus.
+
+    Args:
+        phi: phase differences ``[..., d]``.
+        centers: the Gaussians' means ``[K, d]`` (or broadcastable ``[..., K, d]``).
+        heights: their maxima ``m_i``, ``[K]`` (or ``[..., K]``).
+        variance: ``sigma^2``, a float or broadcastable to ``[..., K]``.
+
+    Returns:
+        ``P`` of shape ``[...]``.
+    """
+    d2 = torus_distance(phi.unsqueeze(-2), centers).square().sum(dim=-1)
+    return (heights * torch.exp(-d2 / (2 * variance))).sum(dim=-1)
+
+
+class LandscapePerformance(Block):
+    """The performance of a phase pattern on a Gaussian landscape, eqs (20)-(23).
+
+    ``P = valid * landscape(phi)`` (``P = 0`` until the first phase measurement) and ``tau_e
+    dE/dt = -E + P``.
+
+    Args:
+        centers: the Gaussians' means, ``K`` tuples of ``d`` phases (``d = n - 1`` for ``n`` CPGs).
+        heights: their maxima, ``K`` values.
+        variance: ``sigma^2`` (> 0; float, ``[B]``, or ``[B, K]`` per Gaussian).
+        tau_e: the time constant of eq (23) (> 0; float or ``[B]``).
+
+    Ports: inputs ``phi`` (d,), ``valid`` (1,); state ``E`` (1,); outputs ``E`` (1,) (state only)
+    and ``P`` (1,) (feedthrough).
+    """
+
+    def __init__(
+        self,
+        centers: Sequence[Sequence[float]] = PAPER_CENTERS,
+        heights: Sequence[float] = PAPER_HEIGHTS,
+        variance: float | Tensor = 0.4,
+        tau_e: float | Tensor = 5 * PERIOD,
+    ) -> None:
+        super().__init__()
+        c = torch.as_tensor(centers, dtype=torch.float64)
+        h = torch.as_tensor(heights, dtype=torch.float64)
+        if c.dim() != 2 or c.shape[0] == 0 or c.shape[1] == 0:
+            raise ValueError(
+                f"centers must be a non-empty sequence of equal-length phase tuples, got shape {tuple(c.shape)}"
+            )
+        if h.shape != (c.shape[0],):
+            raise ValueError(f"heights must give one value per center ({c.shape[0]}), got shape {tuple(h.shape)}")
+        check_positive(variance=variance, tau_e=tau_e)
+        k, d = c.shape
+        # a leading batch dimension of 1: shared by the batch, and not mistaken for a batch size
+        self.register_buffer("centers", c.unsqueeze(0))
+        self.register_buffer("heights", h.unsqueeze(0))
+        register_parameters(self, k, variance=variance)
+        register_parameters(self, None, tau_e=tau_e)
+        self.state_ports = (Port("E", (1,)),)
+        self.input_ports = (Port("phi", (d,)), Port("valid", (1,)))
+        self.output_ports = (Port("E", (1,), feedthrough=False), Port("P", (1,)))
+
+    def output(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        p = landscape(inputs["phi"], self.centers, self.heights, self.variance).unsqueeze(-1)
+        return {"P": inputs["valid"] * p}
+
+    def state_output(self, state: TensorMap) -> dict[str, Tensor]:
+        return {"E": state["E"]}
+
+    def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        return {"E": lowpass(state["E"], self.output(state, inputs)["P"], self.tau_e)}
+
+
+class SpeedPerformance(Block):
+    """The robots' performance, eqs (24)-(25): ``E = scale ||v_bar||``, ``tau_E dv_bar/dt = v - v_bar``.
+
+    Args:
+        dim: the dimension of the centre-of-mass velocity.
+        tau_e: the averaging time constant (> 0; ``5T``; float or ``[B]``).
+        scale: multiplies ``E`` (float or ``[B]``; an addition, 1 in the paper).
+
+    Ports: input ``com_vel`` (dim,); state ``v_mean`` (dim,), starting at 0; output ``E`` (1,)
+    (state only).
+    """
+
+    def __init__(self, dim: int = 2, tau_e: float | Tensor = 5 * PERIOD, scale: float | Tensor = 1.0) -> None:
+        super().__init__()
+        check_count(dim=dim)
+        check_positive(tau_e=tau_e)
+        register_parameters(self, None, tau_e=tau_e, scale=scale)
+        self.state_ports = (Port("v_mean", (dim,)),)
+        self.input_ports = (Port("com_vel", (dim,)),)
+        self.output_ports = (Port("E", (1,), feedthrough=False),)
+
+    def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        return {"v_mean": lowpass(state["v_mean"], inputs["com_vel"], self.tau_e)}
+
+    def state_output(self, state: TensorMap) -> dict[str, Tensor]:
+        return {"E": self.scale * torch.linalg.vector_norm(state["v_mean"], dim=-1, keepdim=True)}

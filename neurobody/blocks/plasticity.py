@@ -1,0 +1,93 @@
+"""Reflex weight learning, eqs (11)-(12): the LMS rule of Doya & Yoshizawa (1992).
+
+    dw_ij/dt = eta {(alpha_i - alpha_bar_i) - sum_k w_ik (S_k - S_bar_k)} (S_j - S_bar_j)   (11)
+    tau_eta deta/dt = -eta + H(eps - mu)                                               (12)
+
+with running averages ``tau_h dx_bar/dt = x - x_bar``: the weights make the centred afferent sum
+``w (S - S_bar)`` track the centred target, and learning switches on smoothly while the system
+is in the stable regime (``mu < eps``).
+
+Readings: the printed target is the motor output ``alpha``; the architecture may wire another
+signal (e.g. the CPG drive) into ``target``. ``gain`` (an addition, 1 in the paper) multiplies
+``dw/dt`` so that basic (``gain = 0``) and learning systems can share one batch.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ..block import Block, Port, TensorMap, check_positive, heaviside, register_parameters
+from ._checks import check_count
+from .constants import EPS_STABLE, PERIOD
+from .filters import lowpass
+from .motor import homosynaptic_weights
+
+__all__ = ["ReflexPlasticity"]
+
+
+class ReflexPlasticity(Block):
+    """Learning of the ``n x 2n`` reflex weights, eqs (11)-(12).
+
+    Args:
+        n: number of motor neurons.
+        tau_h: the averaging time constant (> 0; ``5T``).
+        tau_eta: the time constant of the learning rate, eq (12) (> 0; ``T``).
+        eps_stable: the stability threshold ``epsilon`` (> 0).
+        gain: multiplies ``dw/dt`` (float, ``[B]`` or ``[B, n]`` per neuron; 0 freezes the weights).
+
+    ``tau_h``, ``tau_eta`` and ``eps_stable`` may be floats or ``[B]`` tensors.
+
+    Ports: inputs ``target`` (n,), ``afferents`` (2n,), ``mu`` (1,); states ``w`` (n, 2n), ``eta``
+    (1,), ``target_mean`` (n,), ``afferent_mean`` (2n,); output ``weights`` (n, 2n) (state only).
+
+    Initial state: homosynaptic weights (:func:`~neurobody.blocks.motor.homosynaptic_weights`),
+    ``eta = 0``, and the means at their inputs' initial values.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        tau_h: float | Tensor = 5 * PERIOD,
+        tau_eta: float | Tensor = PERIOD,
+        eps_stable: float | Tensor = EPS_STABLE,
+        gain: float | Tensor = 1.0,
+    ) -> None:
+        super().__init__()
+        check_count(n=n)
+        check_positive(tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
+        self.n = n
+        register_parameters(self, None, tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
+        register_parameters(self, n, gain=gain)
+        self.state_ports = (
+            Port("w", (n, 2 * n)),
+            Port("eta", (1,)),
+            Port("target_mean", (n,)),
+            Port("afferent_mean", (2 * n,)),
+        )
+        self.input_ports = (Port("target", (n,)), Port("afferents", (2 * n,)), Port("mu", (1,)))
+        self.output_ports = (Port("weights", (n, 2 * n), feedthrough=False),)
+
+    def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        w, eta = state["w"], state["eta"]
+        target, afferents = inputs["target"], inputs["afferents"]
+        centred = afferents - state["afferent_mean"]
+        error = (target - state["target_mean"]) - torch.einsum("bik,bk->bi", w, centred)
+        rate = self.gain * eta * error
+        return {
+            "w": rate.unsqueeze(-1) * centred.unsqueeze(-2),
+            "eta": lowpass(eta, heaviside(self.eps_stable - inputs["mu"]), self.tau_eta),
+            "target_mean": lowpass(state["target_mean"], target, self.tau_h),
+            "afferent_mean": lowpass(state["afferent_mean"], afferents, self.tau_h),
+        }
+
+    def state_output(self, state: TensorMap) -> dict[str, Tensor]:
+        return {"weights": state["w"]}
+
+    def initial_state(self, batch: int, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
+        state = super().initial_state(batch, dtype, device)
+        w = homosynaptic_weights(self.n).to(dtype=dtype, device=device)
+        return {**state, "w": w.expand(batch, -1, -1).clone()}
+
+    def refine_initial_state(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        return {**state, "target_mean": inputs["target"].clone(), "afferent_mean": inputs["afferents"].clone()}
