@@ -146,6 +146,7 @@ class Circuit(nn.Module):
             )
         self._layout()
         self._order = self._feedthrough_order()
+        self._build_tables()
 
     # -- construction helpers ------------------------------------------------------------------
     def _port(self, ref: PortRef, kind: str) -> Port:
@@ -224,10 +225,9 @@ class Circuit(nn.Module):
         self._check_state_shapes(raw, batch)
         yc, yd = self._pack_views(raw, batch, dtype, device)
         views = self.unpack(yc, yd)
-        outputs = self.evaluate(views)
+        outputs = self.evaluate(views, yc)
         refined = {
-            b: block.refine_initial_state(views[b], self.inputs_of(b, outputs, batch))
-            for b, block in self.blocks.items()
+            b: block.refine_initial_state(views[b], self.inputs_of(b, outputs, yc)) for b, block in self.blocks.items()
         }
         self._check_state_shapes(refined, batch)
         self.check_shapes(*self._pack_views(refined, batch, dtype, device))
@@ -278,8 +278,9 @@ class Circuit(nn.Module):
         views: Views = {b: {} for b in self.blocks}
         batch = yc.shape[0]
         for slots, y in ((self._cont, yc), (self._disc, yd)):
-            for s in slots:
-                views[s.block][s.port] = y[:, s.offset : s.offset + s.size].view(batch, *s.shape)
+            if slots:
+                for s, part in zip(slots, y.split([s.size for s in slots], dim=1), strict=True):
+                    views[s.block][s.port] = part.view(batch, *s.shape)
         return views
 
     def to_tensordict(self, yc: Tensor, yd: Tensor) -> TensorDict:
@@ -293,54 +294,71 @@ class Circuit(nn.Module):
         )
 
     # -- evaluation ----------------------------------------------------------------------------
-    def inputs_of(self, block: str, outputs: Mapping[str, Mapping[str, Tensor]], batch: int) -> dict[str, Tensor]:
-        """The inputs of ``block`` given the outputs computed so far."""
+    def _build_tables(self) -> None:
+        """Resolve every input once (a wire, a constant or zero) so evaluation is plain lookups."""
+        self._inputs: dict[str, list[tuple[str, int, str, str, tuple[int, ...]]]] = {}
+        for b, block in self.blocks.items():
+            rows = []
+            for p in block.input_ports:
+                ref = PortRef(b, p.name)
+                if ref in self._sources:
+                    src = self._sources[ref]
+                    rows.append((p.name, 0, src.block, src.port, p.shape))
+                elif ref in self._constants:
+                    rows.append((p.name, 1, self._constants[ref], "", p.shape))
+                else:
+                    rows.append((p.name, 2, "", "", p.shape))
+            self._inputs[b] = rows
+        self._with_state_outputs = [
+            b for b, block in self.blocks.items() if any(not p.feedthrough for p in block.output_ports)
+        ]
+        self._with_derivative = [
+            b for b, block in self.blocks.items() if any(not p.discrete for p in block.state_ports)
+        ]
+        # what the discrete updates read: their inputs' sources and, through feedthrough outputs,
+        # the sources of those, so a step evaluates only that much twice more
+        needed: set[str] = set()
+        todo = [b for b in self._update_blocks]
+        while todo:
+            for _, kind, src, _, _ in self._inputs[todo.pop()]:
+                if kind == 0 and src not in needed:
+                    needed.add(src)
+                    if src in self._order:
+                        todo.append(src)
+        self._update_needs = needed
+
+    def inputs_of(self, block: str, outputs: Mapping[str, Mapping[str, Tensor]], like: Tensor) -> dict[str, Tensor]:
+        """The inputs of ``block`` given the outputs computed so far (``like`` gives the batch,
+        dtype and device of constants and disconnected inputs)."""
+        batch = like.shape[0]
         result: dict[str, Tensor] = {}
-        for p in self.blocks[block].input_ports:
-            ref = PortRef(block, p.name)
-            if ref in self._sources:
-                src = self._sources[ref]
-                result[p.name] = outputs[src.block][src.port]
-            elif ref in self._constants:
-                c = getattr(self, self._constants[ref])
-                result[p.name] = c.expand(batch, *p.shape)
+        for name, kind, a, b, shape in self._inputs[block]:
+            if kind == 0:
+                result[name] = outputs[a][b]
+            elif kind == 1:
+                result[name] = getattr(self, a).expand(batch, *shape)
             else:
-                result[p.name] = torch.zeros(
-                    (), dtype=self._any_dtype(outputs), device=self._any_device(outputs)
-                ).expand(batch, *p.shape)
+                result[name] = like.new_zeros(()).expand(batch, *shape)
         return result
 
-    @staticmethod
-    def _any_dtype(outputs) -> torch.dtype:
-        for o in outputs.values():
-            for v in o.values():
-                return v.dtype
-        return torch.float64
-
-    @staticmethod
-    def _any_device(outputs) -> torch.device:
-        for o in outputs.values():
-            for v in o.values():
-                return v.device
-        return torch.device("cpu")
-
-    def evaluate(self, views: Views) -> dict[str, dict[str, Tensor]]:
-        """Every block's outputs at the state ``views``."""
-        batch = next(v for s in views.values() for v in s.values()).shape[0]
-        outputs = {b: dict(block.state_output(views[b])) for b, block in self.blocks.items()}
+    def evaluate(self, views: Views, like: Tensor, only: set[str] | None = None) -> dict[str, dict[str, Tensor]]:
+        """The outputs of every block (or of the blocks in ``only``) at the state ``views``."""
+        outputs: dict[str, dict[str, Tensor]] = {b: {} for b in self.blocks}
+        for b in self._with_state_outputs:
+            if only is None or b in only:
+                outputs[b] = dict(self.blocks[b].state_output(views[b]))
         for b in self._order:
-            outputs[b].update(self.blocks[b].output(views[b], self.inputs_of(b, outputs, batch)))
+            if only is None or b in only:
+                outputs[b].update(self.blocks[b].output(views[b], self.inputs_of(b, outputs, like)))
         return outputs
 
     def derivative(self, yc: Tensor, yd: Tensor) -> Tensor:
         """d(yc)/dt: the packed derivative of the continuous state (one RHS evaluation)."""
         views = self.unpack(yc, yd)
-        outputs = self.evaluate(views)
+        outputs = self.evaluate(views, yc)
         batch = yc.shape[0]
         per_block = {
-            b: block.derivative(views[b], self.inputs_of(b, outputs, batch))
-            for b, block in self.blocks.items()
-            if any(not p.discrete for p in block.state_ports)
+            b: self.blocks[b].derivative(views[b], self.inputs_of(b, outputs, yc)) for b in self._with_derivative
         }
         if not self._cont:
             return torch.zeros_like(yc)
@@ -350,7 +368,7 @@ class Circuit(nn.Module):
         """Evaluate once and check every output and derivative against its declared shape."""
         views = self.unpack(yc, yd)
         batch = yc.shape[0]
-        outputs = self.evaluate(views)
+        outputs = self.evaluate(views, yc)
         for b, block in self.blocks.items():
             for p in block.output_ports:
                 got = outputs[b].get(p.name)
@@ -358,7 +376,7 @@ class Circuit(nn.Module):
                     raise ValueError(f"block {b!r} did not compute its output {p.name!r}")
                 if tuple(got.shape) != (batch, *p.shape):
                     raise ValueError(f"output {b}.{p.name} has shape {tuple(got.shape)}, declared {(batch, *p.shape)}")
-            d = block.derivative(views[b], self.inputs_of(b, outputs, batch))
+            d = block.derivative(views[b], self.inputs_of(b, outputs, yc))
             for p in block.state_ports:
                 if p.discrete:
                     continue
@@ -376,13 +394,14 @@ class Circuit(nn.Module):
         if not self._update_blocks:
             return yc1, yd1, {}
         before, after = self.unpack(yc0, yd0), self.unpack(yc1, yd1)
-        out0, out1 = self.evaluate(before), self.evaluate(after)
+        out0 = self.evaluate(before, yc0, self._update_needs)
+        out1 = self.evaluate(after, yc1, self._update_needs)
         batch = yc0.shape[0]
         changed: dict[str, dict[str, Tensor]] = {}
         events: dict[str, Event] = {}
         for b in self._update_blocks:
             new, ev = self.blocks[b].update(
-                before[b], after[b], self.inputs_of(b, out0, batch), self.inputs_of(b, out1, batch), t, dt
+                before[b], after[b], self.inputs_of(b, out0, yc0), self.inputs_of(b, out1, yc1), t, dt
             )
             if new:
                 changed[b] = new
@@ -416,7 +435,7 @@ class Circuit(nn.Module):
                 result[ref] = views[ref.block][ref.port]
             else:
                 if outputs is None:
-                    outputs = self.evaluate(views)
+                    outputs = self.evaluate(views, yc)
                 result[ref] = outputs[ref.block][ref.port]
         return result
 

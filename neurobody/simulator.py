@@ -97,10 +97,10 @@ class Simulator:
         return self.circuit.to_tensordict(yc, yd), events
 
     def advance(
-        self, yc: Tensor, yd: Tensor, t0: Tensor, n: int, sample: bool
-    ) -> tuple[Tensor, Tensor, dict[str, tuple[Tensor, Tensor, Tensor]], dict[PortRef, Tensor], Tensor]:
-        """``n`` steps from ``t0``: the new state, the events stacked ``[n, B, ...]``, the
-        recorded values at the end (when ``sample``) and whether the state stayed finite."""
+        self, yc: Tensor, yd: Tensor, t0: Tensor, n: int
+    ) -> tuple[Tensor, Tensor, dict[str, tuple[Tensor, Tensor, Tensor]], Tensor]:
+        """``n`` steps from ``t0``: the new state, the events stacked ``[n, B, ...]`` and whether
+        the state stayed finite."""
         stacked: dict[str, list[Event]] = {}
         for i in range(n):
             yc, yd, events = self.step(yc, yd, t0 + i * self.dt)
@@ -114,9 +114,8 @@ class Simulator:
             )
             for name, es in stacked.items()
         }
-        values = self.circuit.read(self.record_keys, yc, yd) if sample else {}
         finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
-        return yc, yd, events_out, values, finite
+        return yc, yd, events_out, finite
 
     def _advance_fn(self, n: int):
         if not self.compile or n != self.chunk:
@@ -178,8 +177,8 @@ class Simulator:
                 n = min(self.chunk, steps - done)
                 due = (done + n) % self.every == 0
                 t_start = t0 + done * self.dt
-                yc_new, yd_new, events, values, finite = self._advance_fn(n)(
-                    yc, yd, torch.tensor(t_start, dtype=torch.float64), n, due
+                yc_new, yd_new, events, finite = self._advance_fn(n)(
+                    yc, yd, torch.tensor(t_start, dtype=torch.float64), n
                 )
                 if not bool(finite):
                     self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
@@ -190,7 +189,8 @@ class Simulator:
                     if step_idx.numel():
                         recorder.events(name, b_idx, t[step_idx, b_idx], v[step_idx, b_idx])
                 if due:
-                    recorder.sample(t0 + done * self.dt, {(k.block, k.port): v for k, v in values.items()})
+                    # read eagerly: samples are rare, and one compiled graph per chunk is enough
+                    recorder.sample(t0 + done * self.dt, self._read(yc, yd))
                 bar.update(n)
                 if recorder.path is not None and time.monotonic() - last_save > self.checkpoint_seconds:
                     recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)

@@ -190,7 +190,8 @@ def test_sam_initial_state_in_a_circuit():
     assert torch.allclose(state["s_mean"], s) and torch.allclose(state["I_mean"], s)
     for k in ("A", "B", "I_msq"):
         assert (state[k] == 0).all()
-    out = circuit.evaluate(circuit.unpack(*circuit.pack(circuit.initial_state(B))))
+    yc, yd = circuit.pack(circuit.initial_state(B))
+    out = circuit.evaluate(circuit.unpack(yc, yd), yc)
     assert torch.allclose(out["sam"]["I"], s)
 
 

@@ -1,7 +1,8 @@
 """Phase-space tools on the torus of phase differences (section 4.2, Figures 3-4).
 
-Phases are in radians, wrapped to ``[-pi, pi)``. Everything here works on plain tensors so it
-applies to any recorded run (events of the phase monitor, or samples of ``phase.phi``).
+Phases are in radians, wrapped to ``[-pi, pi)`` (``wrap`` is the blocks'
+:func:`~neurobody.blocks.cpg.wrap_angle`). Everything here works on plain tensors so it applies to
+any recorded run (events of the phase monitor, or samples of ``phase.phi``).
 """
 
 from __future__ import annotations
@@ -10,6 +11,9 @@ import math
 
 import torch
 from torch import Tensor
+
+from ..blocks.cpg import wrap_angle as wrap
+from ..blocks.performance import torus_distance as axis_distance
 
 __all__ = [
     "wrap",
@@ -22,15 +26,10 @@ __all__ = [
 ]
 
 
-def wrap(phi: Tensor) -> Tensor:
-    """Wrap angles to ``[-pi, pi)``."""
-    return torch.remainder(phi + math.pi, 2 * math.pi) - math.pi
-
-
 def torus_distance(a: Tensor, b: Tensor) -> Tensor:
-    """Euclidean distance on the torus between points ``[..., d]`` (per axis min(|d|, 2pi - |d|))."""
-    d = wrap(a - b).abs()
-    return torch.linalg.vector_norm(d, dim=-1)
+    """Euclidean distance on the torus between points ``[..., d]``: the norm of eqs (21)-(22)'s
+    per-axis distances ``min(|d|, 2pi - |d|)`` of the wrapped points (any angles accepted)."""
+    return torch.linalg.vector_norm(axis_distance(wrap(a), wrap(b)), dim=-1)
 
 
 def circular_mean(phi: Tensor, dim: int = 0) -> Tensor:

@@ -1,0 +1,10 @@
+"""Regenerate the golden trajectory of tests/test_paper_circuit.py (only after a deliberate change)."""
+
+import json
+
+from neurobody.architectures import PaperConfig
+from tests.test_paper_circuit import GOLDEN, PHASES, _golden_values, _run
+
+if __name__ == "__main__":
+    GOLDEN.write_text(json.dumps(_golden_values(_run(PaperConfig(), PHASES, 30.0))))
+    print(f"wrote {GOLDEN}")

@@ -1,0 +1,141 @@
+"""The paper's circuit on the mass-spring, end to end: against the independent numba loop, a
+seeded golden trajectory, batch against single runs, float32 against float64, the printed model."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from bodies.massspring import massspring_circuit
+from neurobody.architectures import PaperConfig
+from neurobody.simulator import Simulator
+
+GOLDEN = Path(__file__).parent / "golden" / "paper_circuit.json"
+
+#: torch state key -> the numba reference's name (benchmarks/numba_paper.py)
+NUMBA_NAMES = {
+    ("body", "pos"): "pos",
+    ("body", "vel"): "vel",
+    ("cpg", "x"): "x",
+    ("cpg", "y"): "y",
+    ("sam", "A"): "A",
+    ("sam", "B"): "B",
+    ("sam", "s_mean"): "s_mean",
+    ("sam", "I_mean"): "I_mean",
+    ("sam", "I_msq"): "I_sq",
+    ("controller", "mu"): "mu",
+    ("controller", "E_d"): "E_d",
+    ("performance", "E"): "E",
+    ("plasticity", "eta"): "eta",
+    ("plasticity", "w"): "W",
+    ("plasticity", "target_mean"): "alpha_mean",
+    ("plasticity", "afferent_mean"): "S_mean",
+    ("phase", "phi"): "phi",
+    ("phase", "valid"): "valid",
+}
+
+PHASES = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0], [0.0, 0.3, 0.2]], dtype=torch.float64)
+
+
+def _run(config: PaperConfig, phases: torch.Tensor, duration: float, dtype=torch.float64, every: int = 100):
+    circuit = massspring_circuit(config, initial_phase=phases)
+    sim = Simulator(circuit, dt=config.dt, record=["performance.E", "controller.mu", "body.pos"], every=every)
+    return sim.run(circuit.initial_state(len(phases), dtype=dtype), duration, progress=False)
+
+
+def test_matches_the_independent_numba_loop():
+    ref = pytest.importorskip("benchmarks.numba_paper")
+    config = PaperConfig()
+    circuit = massspring_circuit(config, initial_phase=PHASES)
+    state = circuit.initial_state(len(PHASES))
+    y = np.zeros((len(PHASES), ref.state_size(3)))
+    views = ref.unpack(y, 3)
+    for key, name in NUMBA_NAMES.items():
+        views[name][:] = state[key].reshape(views[name].shape).numpy()
+    steps = 3000
+    ref.run(y, ref.make_params(), ref.anchors(3), ref.PAPER_CENTERS, ref.PAPER_HEIGHTS, steps, config.dt)
+    run = Simulator(circuit, dt=config.dt, every=steps).run(state, steps * config.dt, progress=False)
+    assert float(run.state["phase", "valid"].min()) == 1.0  # the phase monitor has fired
+    views = ref.unpack(y, 3)
+    for key, name in NUMBA_NAMES.items():
+        np.testing.assert_allclose(
+            run.state[key].reshape(views[name].shape).numpy(), views[name], rtol=1e-9, atol=1e-10, err_msg=str(key)
+        )
+
+
+def _golden_values(run) -> dict:
+    return {
+        "E": run.records["performance", "E"][:, :, 0].tolist(),
+        "mu": run.records["controller", "mu"][:, :, 0].tolist(),
+        "pos": run.records["body", "pos"].tolist(),
+    }
+
+
+def test_seeded_golden_trajectory():
+    """A short run pinned to a stored trajectory (regenerate: ``python tests/make_golden.py``)."""
+    run = _run(PaperConfig(), PHASES, 30.0)
+    golden = json.loads(GOLDEN.read_text())
+    for key, values in _golden_values(run).items():
+        np.testing.assert_allclose(values, golden[key], rtol=0, atol=1e-8, err_msg=key)
+
+
+@pytest.mark.slow
+def test_batch_equals_single_runs():
+    config = PaperConfig(learning=torch.tensor([0.0, 1.0, 1.0]), dt=0.02)
+    batch = _run(config, PHASES, 100.0)
+    for i in range(len(PHASES)):
+        single = _run(config.with_(learning=float(config.learning[i])), PHASES[i : i + 1], 100.0)
+        for key in ("performance", "E"), ("controller", "mu"), ("body", "pos"):
+            torch.testing.assert_close(batch.records[key][i : i + 1], single.records[key], rtol=0, atol=1e-10)
+
+
+def test_float32_agrees_with_float64_over_a_short_horizon():
+    # the system starts exploring (mu -> 1, maximal chaoticity), so rounding differences grow
+    # about fourfold per half second: agreement is only expected over a few seconds
+    r64 = _run(PaperConfig(), PHASES, 2.0, every=10)
+    r32 = _run(PaperConfig(), PHASES, 2.0, dtype=torch.float32, every=10)
+    assert r32.records["body", "pos"].dtype == torch.float32
+    torch.testing.assert_close(r32.records["body", "pos"].double(), r64.records["body", "pos"], rtol=0, atol=1e-5)
+
+
+def test_printed_model_leaves_the_mass_at_rest():
+    config = PaperConfig.printed(dt=0.01)
+    run = _run(config, PHASES, 50.0)
+    assert float(run.records["body", "pos"].abs().max()) < 1e-12
+    # ...while the working geometry moves it
+    assert float(_run(PaperConfig(), PHASES, 50.0).records["body", "pos"].abs().max()) > 0.05
+
+
+def test_holding_the_pattern_disconnects_the_cpgs_sensory_input():
+    config = PaperConfig(hold_pattern=True, fixed_mu=0.0)
+    circuit = massspring_circuit(config, initial_phase=PHASES)
+    assert "cpg.I" in circuit.describe()["disconnected"]
+    run = Simulator(circuit, dt=config.dt).run(circuit.initial_state(3), 10 * 8.1128, progress=False)
+    phi = run.events["phase.phase"]
+    # uncoupled identical oscillators keep their phase differences
+    first, last = phi.values[phi.batch == 0][0], phi.values[phi.batch == 0][-1]
+    assert torch.allclose(first, last, atol=1e-6)
+    torch.testing.assert_close(last, PHASES[0, 1:], atol=1e-3, rtol=0)
+
+
+def test_learning_off_keeps_the_weights():
+    config = PaperConfig(learning=torch.tensor([0.0, 1.0]), fixed_mu=0.0)
+    circuit = massspring_circuit(config, initial_phase=PHASES[:2])
+    state = circuit.initial_state(2)
+    run = Simulator(circuit, dt=config.dt).run(state, 100.0, progress=False)
+    assert torch.equal(run.state["plasticity", "w"][0], state["plasticity", "w"][0])
+    assert not torch.equal(run.state["plasticity", "w"][1], state["plasticity", "w"][1])
+
+
+def test_bad_configuration_errors():
+    with pytest.raises(ValueError, match="learning_target"):
+        massspring_circuit(PaperConfig(learning_target="beta"))
+    with pytest.raises(ValueError, match="phase differences"):
+        massspring_circuit(PaperConfig(), n_muscles=4)
+    with pytest.raises(ValueError, match="muscles"):
+        massspring_circuit(PaperConfig(performance="speed"), n_muscles=1)
+    assert massspring_circuit(PaperConfig(performance="speed"), n_muscles=4).blocks["cpg"].state_ports[0].shape == (4,)
+    assert math.isclose(PaperConfig.printed().dt, 0.001)
