@@ -1,4 +1,12 @@
-"""Bodies for neurobody: native ODE bodies integrated in the same RK4 state as the neurons."""
+"""Bodies for neurobody.
+
+* :mod:`bodies.massspring` -- the paper's mass-spring (eqs 13-16), a native ODE block integrated
+  in the same RK4 state as the neurons;
+* :mod:`bodies.mujoco_body` -- any MJCF model with antagonistic muscle pairs, an external body
+  advanced by MuJoCo; :mod:`bodies.swimmer` (section 4.5.1), :mod:`bodies.quadruped`
+  (section 4.6) and :mod:`bodies.suite` (dm_control's suite models) build on it. They import
+  dm_control, so they are not imported here.
+"""
 
 from .massspring import MassSpring
 
