@@ -33,8 +33,8 @@ def torus_distance(a: Tensor, b: Tensor) -> Tensor:
 
 
 def circular_mean(phi: Tensor, dim: int = 0) -> Tensor:
-    """The circular mean of angles along ``dim``."""
-    return torch.atan2(torch.sin(phi).mean(dim), torch.cos(phi).mean(dim))
+    """The circular mean of angles along ``dim``, in ``[-pi, pi)``."""
+    return wrap(torch.atan2(torch.sin(phi).mean(dim), torch.cos(phi).mean(dim)))
 
 
 def phase_grid(size: int, xi: float = 0.01, seed: int = 0, n_oscillators: int = 3) -> Tensor:
