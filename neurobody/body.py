@@ -19,9 +19,9 @@ from abc import ABC, abstractmethod
 import torch
 from torch import Tensor
 
-from .block import Block
+from .block import Block, Port
 
-__all__ = ["BODY_OUTPUTS", "BODY_INPUT", "NativeBody", "ExternalBody", "check_body_ports"]
+__all__ = ["BODY_OUTPUTS", "BODY_INPUT", "NativeBody", "ExternalBody", "HeldBody", "check_body_ports"]
 
 #: Output ports every body provides; the first three have one value per muscle.
 BODY_OUTPUTS = ("length", "velocity", "ib", "com_pos", "com_vel")
@@ -81,6 +81,37 @@ class ExternalBody(ABC):
     def advance(self, command: Tensor, duration: float) -> None:
         """Advance every body by ``duration`` seconds under the stiffness ``command`` ``[B, N]``."""
 
-    def stiffness(self, command: Tensor, k0: float | Tensor = 1.0) -> Tensor:
-        """Eq (16): ``k = k0 + tanh(command)``."""
-        return k0 + torch.tanh(command)
+
+class HeldBody(NativeBody):
+    """The circuit's stand-in for an :class:`ExternalBody`: the body outputs held over a control
+    step (discrete state the co-simulation writes before each step), and the ``command`` input
+    the co-simulation reads after it. Use it under the block name the simulator's ``body_block``
+    names (``"body"`` by default), wired like any body."""
+
+    def __init__(self, n_muscles: int, com_dim: int = 3, initial: dict[str, Tensor] | None = None) -> None:
+        super().__init__()
+        check_muscle_count(n_muscles)
+        self.n_muscles, self.com_dim = int(n_muscles), int(com_dim)
+        shapes = {"length": (n_muscles,), "velocity": (n_muscles,), "ib": (n_muscles,)}
+        shapes |= {"com_pos": (com_dim,), "com_vel": (com_dim,)}
+        self.state_ports = tuple(Port(k, s, discrete=True) for k, s in shapes.items())
+        self.input_ports = (Port(BODY_INPUT, (n_muscles,)),)
+        self.output_ports = tuple(Port(k, s, feedthrough=False) for k, s in shapes.items())
+        check_body_ports(self, n_muscles)
+        # the body's first observation, so that filters start at their input's initial value
+        for k in shapes:
+            if initial is not None:
+                self.register_buffer(f"initial_{k}", initial[k].to(torch.float64).clone())
+
+    @classmethod
+    def like(cls, body: ExternalBody) -> HeldBody:
+        """A held body for ``body``, starting from its current observation."""
+        return cls(body.n_muscles, body.com_dim, body.observe())
+
+    def initial_state(self, batch: int, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
+        if not hasattr(self, "initial_length"):
+            return super().initial_state(batch, dtype, device)
+        return {p.name: getattr(self, f"initial_{p.name}").to(dtype=dtype, device=device) for p in self.state_ports}
+
+    def state_output(self, state):
+        return dict(state)

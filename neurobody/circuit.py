@@ -439,6 +439,25 @@ class Circuit(nn.Module):
                 result[ref] = outputs[ref.block][ref.port]
         return result
 
+    def assign(self, yc: Tensor, yd: Tensor, block: str, values: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """New flat tensors with some state ports of ``block`` replaced (e.g. an external body's
+        held outputs before a control step)."""
+        batch = yc.shape[0]
+        out = []
+        for slots, y in ((self._cont, yc), (self._disc, yd)):
+            hits = [s for s in slots if s.block == block and s.port in values]
+            if hits:
+                y = y.clone()
+                for s in hits:
+                    y[:, s.offset : s.offset + s.size] = values[s.port].reshape(batch, s.size).to(y)
+            out.append(y)
+        return out[0], out[1]
+
+    def input_value(self, ref: PortRef, yc: Tensor, yd: Tensor) -> Tensor:
+        """The value an input port ``ref`` reads at ``(yc, yd)`` (e.g. a held body's command)."""
+        outputs = self.evaluate(self.unpack(yc, yd), yc)
+        return self.inputs_of(ref.block, outputs, yc)[ref.port]
+
     def resolve(self, key: str | tuple[str, str] | PortRef) -> tuple[PortRef, tuple[int, ...]]:
         """Check a record key (a state or output port) and return it with its shape."""
         ref = parse_ref(key)

@@ -20,6 +20,7 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from .block import Event
+from .body import BODY_INPUT, ExternalBody, HeldBody
 from .circuit import Circuit, PortRef
 from .integrators import get_integrator
 from .recording import Recorder, Run, largest_divisor_at_most, n_samples
@@ -51,6 +52,14 @@ class Simulator:
             call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper.
         progress: show a progress bar.
         checkpoint_seconds: how often a streamed run saves its state and events.
+        body: an :class:`~neurobody.body.ExternalBody` to co-simulate (explicit scheme): before
+            each control step its outputs are written into the circuit's
+            :class:`~neurobody.body.HeldBody` block ``body_block`` and held while the circuit
+            takes ``control_steps`` steps of ``dt``; then the body advances over the control
+            step under the command the held body reads. ``every`` must be a multiple of
+            ``control_steps``. The body's own state is not part of a saved run.
+        body_block: the circuit's held-body block.
+        control_steps: neural steps per control step (with ``body``).
     """
 
     def __init__(
@@ -64,6 +73,9 @@ class Simulator:
         compile: bool | str = False,
         progress: bool = True,
         checkpoint_seconds: float = 60.0,
+        body: ExternalBody | None = None,
+        body_block: str = "body",
+        control_steps: int | None = None,
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be > 0, got {dt}")
@@ -82,6 +94,16 @@ class Simulator:
         self.checkpoint_seconds = float(checkpoint_seconds)
         self.compile = compile
         self._compiled = None
+        self.body = body
+        self._command = PortRef(body_block, BODY_INPUT)
+        if body is not None:
+            if not isinstance(circuit.blocks[body_block] if body_block in circuit.blocks else None, HeldBody):
+                raise ValueError(f"co-simulation needs a HeldBody block named {body_block!r} in the circuit")
+            if control_steps is None or int(control_steps) < 1 or self.every % int(control_steps):
+                raise ValueError(
+                    f"control_steps must be >= 1 and divide every={self.every}, got control_steps={control_steps}"
+                )
+            self.chunk = int(control_steps)
 
     # -- the pure stepping functions ------------------------------------------------------------
     def step(self, yc: Tensor, yd: Tensor, t: Tensor | float) -> tuple[Tensor, Tensor, dict[str, Event]]:
@@ -166,6 +188,7 @@ class Simulator:
             "record": [str(k) for k in self.record_keys],
             "circuit": self.circuit.describe(),
             "torch": torch.__version__,
+            "scheme": self._scheme(),
         } | (meta or {})
         recorder = Recorder(out_dir, batch, n_samples(steps, self.every), self._shapes, widths, yc.dtype, info)
         recorder.sample(t0, self._read(yc, yd))
@@ -177,12 +200,16 @@ class Simulator:
                 n = min(self.chunk, steps - done)
                 due = (done + n) % self.every == 0
                 t_start = t0 + done * self.dt
+                if self.body is not None:
+                    yc, yd = self.circuit.assign(yc, yd, self._command.block, self.body.observe())
                 yc_new, yd_new, events, finite = self._advance_fn(n)(
                     yc, yd, torch.tensor(t_start, dtype=torch.float64), n
                 )
                 if not bool(finite):
                     self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
                 yc, yd = yc_new, yd_new
+                if self.body is not None:
+                    self.body.advance(self.circuit.input_value(self._command, yc, yd), n * self.dt)
                 done += n
                 for name, (mask, t, v) in events.items():
                     step_idx, b_idx = mask.nonzero(as_tuple=True)
@@ -202,6 +229,15 @@ class Simulator:
                 # an interruption or error: keep what was recorded and the last finite state
                 recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
         return recorder.result(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, True)
+
+    def _scheme(self) -> str:
+        if self.body is None:
+            return f"native: one {self.method} state for circuit and body, dt={self.dt:g}"
+        physics = getattr(self.body, "physics_dt", None)
+        return (
+            f"explicit co-simulation: control step {self.chunk * self.dt:g} s = {self.chunk} {self.method} neural steps"
+            f" of {self.dt:g} s with the body's outputs held, then the body advances (physics step {physics} s)"
+        )
 
     def _read(self, yc: Tensor, yd: Tensor) -> dict[tuple[str, str], Tensor]:
         return {(k.block, k.port): v for k, v in self.circuit.read(self.record_keys, yc, yd).items()}
