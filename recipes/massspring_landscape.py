@@ -52,23 +52,26 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--fig3-runs", type=int, default=4, help="initial conditions per mu value")
     p.add_argument("--fig3-revolutions", type=float, default=80, help="Figure 3 run length in periods")
     p.add_argument("--every", type=int, default=50, help="sample the logs every this many steps")
-    p.add_argument("--compile", action="store_true", help="torch.compile the stepping (long runs)")
+    p.add_argument("--eager", action="store_true", help="do not compile the stepping (slower; no compile wait)")
+    p.add_argument("--chunk", type=int, default=2, help="steps per compiled call (compile time grows with it)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (more oversubscribe a busy machine)")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
+
+
+def _stepping(args) -> dict:
+    return {
+        "compile": False if args.eager else "cpp_wrapper",
+        "chunk": args.chunk,
+        "progress": not args.no_progress,
+    }
 
 
 def run_grid(args, config: PaperConfig, dt: float) -> dict:
     phases = phase_grid(args.grid, args.xi, args.seed)
     batch = phases.shape[0]
     circuit = massspring_circuit(config.with_(fixed_mu=0.0, learning=0.0), initial_phase=phases)
-    sim = Simulator(
-        circuit,
-        dt,
-        record=["phase.phi", "body.com_pos"],
-        every=args.every,
-        compile=args.compile,
-        progress=not args.no_progress,
-    )
+    sim = Simulator(circuit, dt, record=["phase.phi", "body.com_pos"], every=args.every, **_stepping(args))
     start = time.perf_counter()
     run = sim.run(circuit.initial_state(batch), args.revolutions * PERIOD, out_dir=args.out / "fig4_run")
     wall = time.perf_counter() - start
@@ -115,7 +118,7 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
     phases = torch.zeros(len(mu), 3, dtype=torch.float64)
     phases[:, 1:] = wrap(2 * math.pi * torch.rand(len(mu), 2, generator=gen, dtype=torch.float64))
     circuit = massspring_circuit(config.with_(fixed_mu=mu, learning=0.0), initial_phase=phases)
-    sim = Simulator(circuit, dt, every=10**9, compile=args.compile, progress=not args.no_progress)
+    sim = Simulator(circuit, dt, every=args.chunk * 10**6, **_stepping(args))
     duration = args.fig3_revolutions * PERIOD
     run = sim.run(circuit.initial_state(len(mu)), duration, out_dir=args.out / "fig3_run")
     ev = run.events["phase.phase"]
@@ -141,6 +144,7 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
+    torch.set_num_threads(args.threads)
     if args.out.exists() and any(args.out.iterdir()):
         raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
     args.out.mkdir(parents=True, exist_ok=True)
