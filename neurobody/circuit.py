@@ -1,9 +1,12 @@
 """A circuit: named blocks wired by name, with a packed flat state for stepping.
 
 The state is a TensorDict of batch size ``[B]`` nested by block name (``state["cpg", "x"]``).
-For stepping it is packed into two flat tensors: ``yc`` ``[B, Dc]`` with the continuous state
-ports (what an integrator advances) and ``yd`` ``[B, Dd]`` with the discrete ones (changed only by
-discrete updates). Inside a step blocks see named views of these tensors, so no copy is made.
+For stepping it is packed into two flat tensors: ``yc`` ``[Dc, B]`` with the continuous state
+ports (what an integrator advances) and ``yd`` ``[Dd, B]`` with the discrete ones (changed only by
+discrete updates). Inside a step blocks see named ``[B, *shape]`` views of these tensors, so no
+copy is made. The batch is the last, contiguous dimension of the flat tensors so that compiled
+kernels loop over the batch innermost and vectorise: on the paper's circuit at B = 256 (inductor,
+one thread) this ran at 0.61-0.65 of the numba loop's rate against 0.41-0.42 with the batch first.
 
 Evaluation order: first every block's state-only outputs (``Port.feedthrough=False``), then the
 feedthrough outputs block by block in a topological order computed once when the circuit is
@@ -52,6 +55,23 @@ def parse_ref(ref: str | tuple[str, str] | PortRef) -> PortRef:
     if len(parts) != 2 or not all(parts):
         raise WiringError(f"{ref!r} is not of the form 'block.port'")
     return PortRef(*parts)
+
+
+def batch_of(flat: Tensor) -> int:
+    """The batch size of a flat state tensor ``[D, B]``."""
+    return flat.shape[-1]
+
+
+def _join(parts: list[Tensor], batch: int, dtype, device) -> Tensor:
+    """Pack ``[B, size]`` parts into a flat tensor ``[D, B]``."""
+    if not parts:
+        return torch.zeros(0, batch, dtype=dtype, device=device)
+    return torch.cat([p.t() for p in parts], dim=0)
+
+
+def _split(flat: Tensor, sizes: list[int]) -> list[Tensor]:
+    """``[B, size]`` views of a flat tensor ``[D, B]``."""
+    return [q.t() for q in flat.split(sizes, dim=0)]
 
 
 @dataclass(frozen=True)
@@ -268,24 +288,24 @@ class Circuit(nn.Module):
     def _pack_views(self, state, batch: int, dtype, device) -> tuple[Tensor, Tensor]:
         def cat(slots: list[_Slot]) -> Tensor:
             if not slots:
-                return torch.zeros(batch, 0, dtype=dtype, device=device)
-            return torch.cat([state[s.block][s.port].reshape(batch, s.size) for s in slots], dim=1)
+                return _join([], batch, dtype, device)
+            return _join([state[s.block][s.port].reshape(batch, s.size) for s in slots], batch, dtype, device)
 
         return cat(self._cont), cat(self._disc)
 
     def unpack(self, yc: Tensor, yd: Tensor) -> Views:
         """Named views ``{block: {port: [B, *shape]}}`` into the flat tensors (no copy)."""
         views: Views = {b: {} for b in self.blocks}
-        batch = yc.shape[0]
+        batch = batch_of(yc)
         for slots, y in ((self._cont, yc), (self._disc, yd)):
             if slots:
-                for s, part in zip(slots, y.split([s.size for s in slots], dim=1), strict=True):
+                for s, part in zip(slots, _split(y, [s.size for s in slots]), strict=True):
                     views[s.block][s.port] = part.view(batch, *s.shape)
         return views
 
     def to_tensordict(self, yc: Tensor, yd: Tensor) -> TensorDict:
         """The state TensorDict (a copy) of flat tensors."""
-        batch = yc.shape[0]
+        batch = batch_of(yc)
         views = self.unpack(yc, yd)
         return TensorDict(
             {b: TensorDict({k: v.clone() for k, v in s.items()}, batch_size=[batch]) for b, s in views.items() if s},
@@ -330,7 +350,7 @@ class Circuit(nn.Module):
     def inputs_of(self, block: str, outputs: Mapping[str, Mapping[str, Tensor]], like: Tensor) -> dict[str, Tensor]:
         """The inputs of ``block`` given the outputs computed so far (``like`` gives the batch,
         dtype and device of constants and disconnected inputs)."""
-        batch = like.shape[0]
+        batch = batch_of(like)
         result: dict[str, Tensor] = {}
         for name, kind, a, b, shape in self._inputs[block]:
             if kind == 0:
@@ -356,18 +376,20 @@ class Circuit(nn.Module):
         """d(yc)/dt: the packed derivative of the continuous state (one RHS evaluation)."""
         views = self.unpack(yc, yd)
         outputs = self.evaluate(views, yc)
-        batch = yc.shape[0]
+        batch = batch_of(yc)
         per_block = {
             b: self.blocks[b].derivative(views[b], self.inputs_of(b, outputs, yc)) for b in self._with_derivative
         }
         if not self._cont:
             return torch.zeros_like(yc)
-        return torch.cat([per_block[s.block][s.port].reshape(batch, s.size) for s in self._cont], dim=1)
+        return _join(
+            [per_block[s.block][s.port].reshape(batch, s.size) for s in self._cont], batch, yc.dtype, yc.device
+        )
 
     def check_shapes(self, yc: Tensor, yd: Tensor) -> None:
         """Evaluate once and check every output and derivative against its declared shape."""
         views = self.unpack(yc, yd)
-        batch = yc.shape[0]
+        batch = batch_of(yc)
         outputs = self.evaluate(views, yc)
         for b, block in self.blocks.items():
             for p in block.output_ports:
@@ -396,7 +418,7 @@ class Circuit(nn.Module):
         before, after = self.unpack(yc0, yd0), self.unpack(yc1, yd1)
         out0 = self.evaluate(before, yc0, self._update_needs)
         out1 = self.evaluate(after, yc1, self._update_needs)
-        batch = yc0.shape[0]
+        batch = batch_of(yc0)
         changed: dict[str, dict[str, Tensor]] = {}
         events: dict[str, Event] = {}
         for b in self._update_blocks:
@@ -421,7 +443,7 @@ class Circuit(nn.Module):
                 )
                 for s in slots
             ]
-            return torch.cat([p.reshape(batch, -1) for p in parts], dim=1)
+            return _join([p.reshape(batch, -1) for p in parts], batch, y.dtype, y.device)
 
         return repack(self._cont, yc1), repack(self._disc, yd1), events
 
@@ -442,14 +464,20 @@ class Circuit(nn.Module):
     def assign(self, yc: Tensor, yd: Tensor, block: str, values: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
         """New flat tensors with some state ports of ``block`` replaced (e.g. an external body's
         held outputs before a control step)."""
-        batch = yc.shape[0]
+        batch = batch_of(yc)
         out = []
         for slots, y in ((self._cont, yc), (self._disc, yd)):
-            hits = [s for s in slots if s.block == block and s.port in values]
-            if hits:
-                y = y.clone()
-                for s in hits:
-                    y[:, s.offset : s.offset + s.size] = values[s.port].reshape(batch, s.size).to(y)
+            if any(s.block == block and s.port in values for s in slots):
+                parts = _split(y, [s.size for s in slots])
+                y = _join(
+                    [
+                        values[s.port].reshape(batch, s.size).to(y) if s.block == block and s.port in values else p
+                        for s, p in zip(slots, parts, strict=True)
+                    ],
+                    batch,
+                    y.dtype,
+                    y.device,
+                )
             out.append(y)
         return out[0], out[1]
 

@@ -109,15 +109,15 @@ def test_equal_commands_centre_is_equilibrium_and_attracts():
     yc, yd = circuit.pack(circuit.initial_state(3))
     torch.testing.assert_close(circuit.derivative(yc, yd), torch.zeros_like(yc), rtol=0, atol=1e-14)
     yc = yc.clone()
-    yc[:, 0:2] = torch.tensor([[0.3, -0.2], [-0.4, 0.1], [0.0, 0.5]], dtype=torch.float64)
+    yc[0:2] = torch.tensor([[0.3, -0.2], [-0.4, 0.1], [0.0, 0.5]], dtype=torch.float64).T  # flat states are [D, B]
     yc, _ = simulate(circuit, yc, yd, 0.05, 600, lambda y: None)  # 30 s, many damping times
     assert float(yc.abs().max()) < 1e-6
 
 
 def mechanical_energy(body, yc, k):
-    state = {"pos": yc[:, 0:2], "vel": yc[:, 2:4]}
+    state = {"pos": yc[0:2].T, "vel": yc[2:4].T}
     length = body.state_output(state)["length"]
-    return 0.5 * body.mass * (yc[:, 2:4] ** 2).sum(-1) + (0.5 * k * (length - body.rest_length) ** 2).sum(-1)
+    return 0.5 * body.mass * (yc[2:4].T ** 2).sum(-1) + (0.5 * k * (length - body.rest_length) ** 2).sum(-1)
 
 
 def test_damping_dissipates_energy():
@@ -126,7 +126,7 @@ def test_damping_dissipates_energy():
     circuit = Circuit(blocks={"body": body}, constants={"body.command": command})
     yc, yd = circuit.pack(circuit.initial_state(2))
     yc = yc.clone()
-    yc[:, 0:4] = torch.tensor([[0.5, -0.3, 0.4, 0.8], [-0.2, 0.6, -1.0, 0.1]], dtype=torch.float64)
+    yc[0:4] = torch.tensor([[0.5, -0.3, 0.4, 0.8], [-0.2, 0.6, -1.0, 0.1]], dtype=torch.float64).T
     k = 1.0 + torch.tanh(command)
     _, energy = simulate(circuit, yc, yd, 0.02, 1500, lambda y: mechanical_energy(body, y, k))
     energy = torch.stack(energy)
@@ -163,12 +163,12 @@ def test_literal_geometry_never_moves():
     circuit = Circuit(blocks={"drive": SineDriver(3), "body": body}, wires=["drive.command -> body.command"])
     yc, yd = circuit.pack(circuit.initial_state(2))
     yc, _ = simulate(circuit, yc, yd, 0.05, 400, lambda y: None)
-    assert float(yc[:, 1:].abs().max()) < 1e-13  # the body's pos and vel; yc[:, 0] is the clock
+    assert float(yc[1:].abs().max()) < 1e-13  # the body's pos and vel; yc[0] is the clock
     # the pre-stretched default does move under the same drive
     circuit = Circuit(blocks={"drive": SineDriver(3), "body": MassSpring(3)}, wires=["drive.command -> body.command"])
     yc, yd = circuit.pack(circuit.initial_state(1))
     yc, _ = simulate(circuit, yc, yd, 0.05, 100, lambda y: None)
-    assert float(yc[:, 1:3].norm()) > 1e-2
+    assert float(yc[1:3].norm()) > 1e-2
 
 
 def test_validation():
@@ -191,7 +191,7 @@ def test_more_muscles_run(n):
     circuit = Circuit(blocks={"body": MassSpring(n)}, constants={"body.command": torch.linspace(-1, 1, n)})
     yc, yd = circuit.pack(circuit.initial_state(2))
     yc, _ = simulate(circuit, yc, yd, 0.05, 50, lambda y: None)
-    assert bool(torch.isfinite(yc).all()) and float(yc[:, 0:2].norm()) > 1e-3
+    assert bool(torch.isfinite(yc).all()) and float(yc[0:2].norm()) > 1e-3
 
 
 def test_per_batch_parameter_batch_check():

@@ -1,6 +1,18 @@
 """Analysis of recorded runs: phase space and landscapes, stable-regime visits and their
-statistics, and the largest Lyapunov exponent."""
+statistics, the landscape deformation by reflex learning (Figure 8), and the largest Lyapunov
+exponent."""
 
+from .landscape_learning import (
+    NEXT_PATTERN_RULES,
+    Landscape,
+    LandscapeSequences,
+    LearningStep,
+    initial_state_with_weights,
+    landscape_sequences,
+    learn_reflexes,
+    natural_pattern,
+    regenerate_landscapes,
+)
 from .lyapunov import largest_lyapunov, lyapunov_of_circuit
 from .phase_space import circular_mean, cluster_points, density_map, last_points, phase_grid, torus_distance, wrap
 from .visits import (
@@ -30,6 +42,15 @@ __all__ = [
     "phase_grid",
     "torus_distance",
     "wrap",
+    "NEXT_PATTERN_RULES",
+    "Landscape",
+    "LandscapeSequences",
+    "LearningStep",
+    "initial_state_with_weights",
+    "landscape_sequences",
+    "learn_reflexes",
+    "natural_pattern",
+    "regenerate_landscapes",
     "largest_lyapunov",
     "lyapunov_of_circuit",
     "PERFORMANCE_BINS",
