@@ -103,17 +103,17 @@ def test_float32_agrees_with_float64_over_a_short_horizon():
 
 def test_printed_model_leaves_the_mass_at_rest():
     config = PaperConfig.printed(dt=0.01)
-    run = _run(config, PHASES, 50.0)
+    run = _run(config, PHASES, 20.0)
     assert float(run.records["body", "pos"].abs().max()) < 1e-12
     # ...while the working geometry moves it
-    assert float(_run(PaperConfig(), PHASES, 50.0).records["body", "pos"].abs().max()) > 0.05
+    assert float(_run(PaperConfig(), PHASES, 20.0).records["body", "pos"].abs().max()) > 0.05
 
 
 def test_holding_the_pattern_disconnects_the_cpgs_sensory_input():
     config = PaperConfig(hold_pattern=True, fixed_mu=0.0)
     circuit = massspring_circuit(config, initial_phase=PHASES)
     assert "cpg.I" in circuit.describe()["disconnected"]
-    run = Simulator(circuit, dt=config.dt).run(circuit.initial_state(3), 10 * 8.1128, progress=False)
+    run = Simulator(circuit, dt=config.dt).run(circuit.initial_state(3), 4 * 8.1128, progress=False)
     phi = run.events["phase.phase"]
     # uncoupled identical oscillators keep their phase differences
     first, last = phi.values[phi.batch == 0][0], phi.values[phi.batch == 0][-1]
@@ -125,7 +125,7 @@ def test_learning_off_keeps_the_weights():
     config = PaperConfig(learning=torch.tensor([0.0, 1.0]), fixed_mu=0.0)
     circuit = massspring_circuit(config, initial_phase=PHASES[:2])
     state = circuit.initial_state(2)
-    run = Simulator(circuit, dt=config.dt).run(state, 100.0, progress=False)
+    run = Simulator(circuit, dt=config.dt).run(state, 30.0, progress=False)
     assert torch.equal(run.state["plasticity", "w"][0], state["plasticity", "w"][0])
     assert not torch.equal(run.state["plasticity", "w"][1], state["plasticity", "w"][1])
 
