@@ -165,3 +165,17 @@ def test_float32_is_selectable():
     run = Simulator(circuit, dt=0.01, record=["osc.q"], every=100, progress=False).run(state, 2.0)
     assert run.records["osc", "q"].dtype == torch.float32
     np.testing.assert_allclose(run.records["osc", "q"][0, -1, 0], math.cos(2.0), atol=1e-5)
+
+
+@pytest.mark.slow
+def test_compiled_chunks_equal_eager_steps():
+    """The stepping compiles (kept to a small circuit: compiling the paper's takes minutes)."""
+    circuit = _counting_circuit()
+    runs = [
+        Simulator(circuit, dt=0.01, record=["osc.q"], every=4, chunk=4, compile=c, progress=False).run(
+            circuit.initial_state(2), 6.0
+        )
+        for c in (False, True)
+    ]
+    torch.testing.assert_close(runs[1].records["osc", "q"], runs[0].records["osc", "q"], rtol=0, atol=1e-12)
+    torch.testing.assert_close(runs[1].events["count.up"].time, runs[0].events["count.up"].time, rtol=0, atol=1e-12)
