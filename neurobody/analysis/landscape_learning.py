@@ -375,7 +375,9 @@ def landscape_sequences(
     patterns = [start if start is not None else natural_pattern(base, config) for start in starts]
     sequences: list[list[LearningStep]] = [[] for _ in starts]
     for step in range(steps):
-        learnt, held = learn_reflexes(build, config, torch.tensor(patterns), weights, learn_periods, dt, options)
+        learnt, held = learn_reflexes(
+            build, config, torch.tensor(patterns, dtype=torch.float64), weights, learn_periods, dt, options
+        )
         landscapes = _run_landscapes(grid_sim, learnt, phases, revolutions, config.period)
         for s in range(copies):
             sequences[s].append(
