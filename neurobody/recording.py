@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +84,21 @@ class Run:
         }
         state = TensorDict.load_memmap(path / "state").clone()
         return cls(records, events, state, meta["t"], meta["steps"], meta["complete"], path, meta)
+
+    def select(self, start: int, stop: int) -> Run:
+        """The batch elements ``start:stop`` as a run of their own: their records and state, and
+        their events with the batch indices counted from ``start`` (so element ``start`` is 0).
+
+        Used to analyse one part of a batch (e.g. one configuration of a sweep run as one batch)
+        with tools written for a whole run."""
+        batch = int(self.records.batch_size[0])
+        if not 0 <= start < stop <= batch:
+            raise ValueError(f"need 0 <= start < stop <= {batch}, got {start}:{stop}")
+        events = {}
+        for name, ev in self.events.items():
+            m = (ev.batch >= start) & (ev.batch < stop)
+            events[name] = EventLog(ev.batch[m] - start, ev.time[m], ev.values[m])
+        return replace(self, records=self.records[start:stop], events=events, state=self.state[start:stop])
 
 
 class Recorder:

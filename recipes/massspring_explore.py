@@ -52,6 +52,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from massspring_landscape import stepping  # noqa: E402
 
 from bodies.massspring import massspring_circuit  # noqa: E402
 from neurobody.analysis import (  # noqa: E402
@@ -61,10 +62,10 @@ from neurobody.analysis import (  # noqa: E402
     find_visits,
     landscape_sequences,
     performance_histograms,
+    random_phases,
     region_statistics,
     residence,
     stable_points,
-    wrap,
 )
 from neurobody.architectures import PaperConfig  # noqa: E402
 from neurobody.blocks.constants import EPS_STABLE, PERIOD  # noqa: E402
@@ -171,25 +172,18 @@ def make_config(args: argparse.Namespace) -> PaperConfig:
     return config.with_(**changes)
 
 
-def _stepping(args: argparse.Namespace) -> dict:
-    return {"compile": False if args.eager else "cpp_wrapper", "chunk": args.chunk, "progress": not args.no_progress}
-
-
-def initial_phases(seeds: int, seed: int) -> torch.Tensor:
-    """Random initial phases ``[seeds, 3]`` (CPG 1 at 0, phi_12 and phi_13 uniform on the torus)."""
-    gen = torch.Generator().manual_seed(seed)
-    phases = torch.zeros(seeds, 3, dtype=torch.float64)
-    phases[:, 1:] = wrap(2 * math.pi * torch.rand(seeds, 2, generator=gen, dtype=torch.float64))
-    return phases
-
-
 # -- the exploration run ------------------------------------------------------------------------
-def explore(args: argparse.Namespace, config: PaperConfig) -> tuple[Run, dict]:
-    """Both kinds of system, ``args.seeds`` each, as one batch: basic systems first."""
-    phases = initial_phases(args.seeds, args.seed).repeat(2, 1)
-    learning = torch.tensor([0.0] * args.seeds + [1.0] * args.seeds, dtype=torch.float64)
+def explore(args: argparse.Namespace, config: PaperConfig, copies: int = 1) -> tuple[Run, dict]:
+    """Both kinds of system, ``args.seeds`` each, as one batch: basic systems first.
+
+    With ``copies`` > 1 the batch holds that many such blocks of ``2 * args.seeds`` systems one
+    after the other (the same initial phases in each), and ``config``'s per-batch parameters
+    have ``copies * 2 * args.seeds`` entries (a sweep's configurations in one batch);
+    ``run.select`` takes one block out for :func:`analyse`."""
+    phases = random_phases(args.seeds, args.seed).repeat(2 * copies, 1)
+    learning = torch.tensor([0.0] * args.seeds + [1.0] * args.seeds, dtype=torch.float64).repeat(copies)
     circuit = massspring_circuit(config.with_(learning=learning), initial_phase=phases)
-    sim = Simulator(circuit, config.dt, record=RECORD, every=args.every, **_stepping(args))
+    sim = Simulator(circuit, config.dt, record=RECORD, every=args.every, **stepping(args))
     batch = len(learning)
     state = circuit.initial_state(batch)
     start = time.perf_counter()
@@ -310,6 +304,15 @@ def pooled(kind_visits: Sequence[Visit], observed: float) -> dict:
     }
 
 
+def pooled_kinds(visits: list[list[Visit]], data: dict[str, torch.Tensor], seeds: int) -> dict[str, dict]:
+    """:func:`pooled` for each kind of system, from :func:`analyse`'s visits and records."""
+    observed = data["time"].shape[1] * float(data["time"][0, 1] - data["time"][0, 0])
+    return {
+        k: pooled([v for b, per in enumerate(visits) if b // seeds == i for v in per], observed * seeds)
+        for i, k in enumerate(KINDS)
+    }
+
+
 # -- the claims -----------------------------------------------------------------------------------
 def claim_d(basic: dict, systems: list[dict]) -> dict:
     """(d) without learning: visit counts in the order A > B > C > D (their performance), B and C
@@ -399,7 +402,7 @@ def figure8(args: argparse.Namespace, config: PaperConfig) -> tuple[LandscapeSeq
         revolutions=args.fig8_revolutions,
         learn_periods=args.fig8_learn,
         seed=args.seed,
-        simulator=_stepping(args),
+        simulator=stepping(args),
         log=print,
     )
     wall = time.perf_counter() - start
@@ -545,12 +548,12 @@ def write_visits(visits: list[list[Visit]], seeds: int, path: Path) -> None:
                 )
 
 
-def _strict(x):
+def strict_json(x):
     """``x`` with NaN and infinities as ``None``, so ``summary.json`` is strict JSON."""
     if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
+        return {k: strict_json(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
+        return [strict_json(v) for v in x]
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
@@ -566,11 +569,7 @@ def main(argv: list[str] | None = None) -> dict:
     start = time.perf_counter()
     run, timing = explore(args, config)
     systems, visits, data = analyse(run, args.seeds)
-    observed = data["time"].shape[1] * float(data["time"][0, 1] - data["time"][0, 0])
-    kinds = {
-        k: pooled([v for b, per in enumerate(visits) if b // args.seeds == i for v in per], observed * args.seeds)
-        for i, k in enumerate(KINDS)
-    }
+    kinds = pooled_kinds(visits, data, args.seeds)
     epoch_system = plot_epochs(args, data, visits, args.out / "fig6_epochs.png")
     for kind in KINDS:
         plot_maps(args, data, visits, kind)
@@ -590,7 +589,7 @@ def main(argv: list[str] | None = None) -> dict:
         "seeds": args.seeds,
         "every": args.every,
         "warmup_periods": WARMUP_PERIODS,
-        "initial_phases": initial_phases(args.seeds, args.seed).tolist(),
+        "initial_phases": random_phases(args.seeds, args.seed).tolist(),
         "exploration": timing,
         "systems": systems,
         "kinds": {k: v["json"] for k, v in kinds.items()},
@@ -607,7 +606,7 @@ def main(argv: list[str] | None = None) -> dict:
         )
         summary["claims"]["f"] = claim_f(summary["figure8"])
     summary["wall_s"] = time.perf_counter() - start
-    (args.out / "summary.json").write_text(json.dumps(_strict(summary), indent=1, default=float))
+    (args.out / "summary.json").write_text(json.dumps(strict_json(summary), indent=1, default=float))
     print(
         f"exploration: compile {timing['compile_s']:.0f} s, run {timing['wall_s']:.0f} s,"
         f" {timing['system_steps_per_s']:.0f} system-steps/s ({timing['us_per_batch_step']:.0f} us per batch step)"

@@ -21,18 +21,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from bodies.massspring import massspring_circuit
-from neurobody.analysis import cluster_points, density_map, last_points, phase_grid, torus_distance, wrap
+from neurobody.analysis import Landscape, phase_grid, phase_wander, random_phases, torus_distance
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.constants import PERIOD
+from neurobody.blocks.motor import homosynaptic_weights
 from neurobody.plotting import plot_landscape, plot_poincare_vs_parameter
+from neurobody.recording import Run
 from neurobody.simulator import Simulator
 
 #: where the paper reports the basic landscape's features (section 4.2)
@@ -59,7 +61,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def _stepping(args) -> dict:
+def stepping(args) -> dict:
+    """The simulator options of ``--eager``, ``--chunk`` and ``--no-progress``."""
     return {
         "compile": False if args.eager else "cpp_wrapper",
         "chunk": args.chunk,
@@ -67,46 +70,74 @@ def _stepping(args) -> dict:
     }
 
 
+def mass_radius(run: Run, periods: float = 10.0) -> Tensor:
+    """The mass's distance from the centre at the samples of the last ``periods`` CPG periods of
+    ``run`` (which records ``body.com_pos``) ``[B, T']``."""
+    late = run.records["time"][0] >= run.t - periods * PERIOD
+    return torch.linalg.vector_norm(run.records["body", "com_pos"][:, late], dim=-1)
+
+
+def describe_landscape(land: Landscape, radius: Tensor) -> dict:
+    """Figure 4's numbers for a landscape and its runs' late mass radii ``[G, T']``: where the
+    runs ended, the clusters of the converged end points, how many ended near the in-phase point
+    (0, 0), whether the run started nearest to it stayed there (it is stable if so; with an odd
+    grid that run starts at (0, 0) up to the grid's deviation; ``None`` when no run starts within
+    0.1 rad of it, as with an even grid), the drift of the phases."""
+    converged = land.converged()
+    near = land.ended_near()
+    distance = torus_distance(land.initial, torch.zeros(2, dtype=land.initial.dtype))
+    start = int(distance.argmin())
+    return {
+        "systems": len(land.initial),
+        "converged_runs": int(converged.sum()),
+        "clusters": land.attractors(),
+        "in_phase_runs": int(near.sum()),
+        "in_phase_start": land.initial[start].tolist(),
+        "in_phase_stable": bool(near[start] and converged[start]) if distance[start] < 0.1 else None,
+        "mean_phase_drift_rad": float(land.drift().nanmean()),
+        "final_mass_radius_mean": float(radius.mean()),
+        "final_mass_radius_max": float(radius.max()),
+        "final_points": land.final.tolist(),
+        "initial_points": land.initial.tolist(),
+    }
+
+
+def plot_grid_landscape(land: Landscape, path: Path, title: str) -> None:
+    """Figure 4 of one landscape, with the paper's attractors and saddle marked."""
+    plot_landscape(
+        land.points.numpy(),
+        land.system.numpy(),
+        land.final.numpy(),
+        land.density().numpy(),
+        path,
+        marks=PAPER_MARKS,
+        title=title,
+    )
+
+
 def run_grid(args, config: PaperConfig, dt: float) -> dict:
     phases = phase_grid(args.grid, args.xi, args.seed)
     batch = phases.shape[0]
     circuit = massspring_circuit(config.with_(fixed_mu=0.0, learning=0.0), initial_phase=phases)
-    sim = Simulator(circuit, dt, record=["phase.phi", "body.com_pos"], every=args.every, **_stepping(args))
+    sim = Simulator(circuit, dt, record=["phase.phi", "body.com_pos"], every=args.every, **stepping(args))
     start = time.perf_counter()
-    run = sim.run(circuit.initial_state(batch), args.revolutions * PERIOD, out_dir=args.out / "fig4_run")
+    duration = args.revolutions * PERIOD
+    run = sim.run(circuit.initial_state(batch), duration, out_dir=args.out / "fig4_run")
     wall = time.perf_counter() - start
-    ev = run.events["phase.phase"]
-    last, spread = last_points(ev.batch, ev.values, batch, k=10)
-    final = last[:, -1]
-    converged = spread < 0.05
-    clusters = cluster_points(final[converged], radius=0.3) if converged.any() else []
-    drift = torus_distance(final, phases[:, 1:3])
-    radius = torch.linalg.vector_norm(run.records["body", "com_pos"][:, -200:], dim=-1)
-    plot_landscape(
-        ev.values.numpy(),
-        ev.batch.numpy(),
-        final.numpy(),
-        density_map(ev.values).numpy(),
+    land = Landscape.from_events(run.events["phase.phase"], phases[:, 1:3], homosynaptic_weights(3), duration)
+    plot_grid_landscape(
+        land,
         args.out / "fig4_landscape.png",
-        marks=PAPER_MARKS,
-        title=f"{'printed' if args.printed else 'working'} model, {args.grid}x{args.grid} grid, "
+        f"{'printed' if args.printed else 'working'} model, {args.grid}x{args.grid} grid, "
         f"{args.revolutions:g} revolutions, dt={dt:g}",
     )
     return {
         "grid": args.grid,
         "revolutions": args.revolutions,
-        "systems": batch,
         "wall_s": wall,
         "system_steps_per_s": batch * run.steps / wall,
-        "poincare_points": len(ev),
-        "converged_runs": int(converged.sum()),
-        "clusters": [{k: c[k] for k in ("center", "count")} for c in clusters],
-        "in_phase_runs": int((torus_distance(final, torch.zeros(2, dtype=final.dtype)) < 0.3).sum()),
-        "mean_phase_drift_rad": float(drift.nanmean()),
-        "final_mass_radius_mean": float(radius.mean()),
-        "final_mass_radius_max": float(radius.max()),
-        "final_points": final.tolist(),
-        "initial_points": phases[:, 1:3].tolist(),
+        "poincare_points": len(land.points),
+        **describe_landscape(land, mass_radius(run)),
     }
 
 
@@ -114,11 +145,9 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
     mus = torch.tensor([float(m) for m in args.mu.split(",")], dtype=torch.float64)
     per = args.fig3_runs
     mu = mus.repeat_interleave(per)
-    gen = torch.Generator().manual_seed(args.seed + 1)
-    phases = torch.zeros(len(mu), 3, dtype=torch.float64)
-    phases[:, 1:] = wrap(2 * math.pi * torch.rand(len(mu), 2, generator=gen, dtype=torch.float64))
+    phases = random_phases(len(mu), args.seed + 1)
     circuit = massspring_circuit(config.with_(fixed_mu=mu, learning=0.0), initial_phase=phases)
-    sim = Simulator(circuit, dt, every=args.chunk * 10**6, **_stepping(args))
+    sim = Simulator(circuit, dt, every=args.chunk * 10**6, **stepping(args))
     duration = args.fig3_revolutions * PERIOD
     run = sim.run(circuit.initial_state(len(mu)), duration, out_dir=args.out / "fig3_run")
     ev = run.events["phase.phase"]
@@ -129,17 +158,15 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
         args.out / "fig3_poincare_mu.png",
         title=f"Poincaré points after {args.fig3_revolutions / 2:g} periods, {per} runs per μ",
     )
-    spread = {}
-    for m in mus.tolist():
-        sel = keep & (mu[ev.batch] == m)
-        pts = ev.values[sel]
-        # phase change per revolution: how much the phases wander at this mu
-        steps = [
-            torus_distance(pts[ev.batch[sel] == b][1:], pts[ev.batch[sel] == b][:-1]) for b in ev.batch[sel].unique()
-        ]
-        per_rev = torch.cat(steps) if steps else torch.zeros(0)
-        spread[f"{m:g}"] = float(per_rev.mean()) if len(per_rev) else float("nan")
-    return {"mu": mus.tolist(), "runs_per_mu": per, "revolutions": args.fig3_revolutions, "mean_phase_step_rad": spread}
+    # how much the phases wander at each mu: the phase change per revolution, the torus cells visited
+    step, cells = phase_wander(ev.batch, ev.time, ev.values, len(mu), after=duration / 2)
+    return {
+        "mu": mus.tolist(),
+        "runs_per_mu": per,
+        "revolutions": args.fig3_revolutions,
+        "mean_phase_step_rad": {f"{m:g}": float(step[mu == m].nanmean()) for m in mus.tolist()},
+        "cells_visited_fraction": {f"{m:g}": float(cells[mu == m].mean()) for m in mus.tolist()},
+    }
 
 
 def main(argv: list[str] | None = None) -> dict:

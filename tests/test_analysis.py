@@ -11,11 +11,14 @@ from tensordict import TensorDict
 from neurobody import Block, Circuit, Port, rk4_step
 from neurobody.analysis import (
     REGIONS,
+    Landscape,
     Visit,
     find_visits,
     largest_lyapunov,
     lyapunov_of_circuit,
     performance_histograms,
+    phase_wander,
+    random_phases,
     region_index,
     region_of,
     region_statistics,
@@ -28,6 +31,7 @@ from neurobody.analysis import (
 )
 from neurobody.block import register_parameters
 from neurobody.blocks import wrap_angle
+from neurobody.blocks.motor import homosynaptic_weights
 from neurobody.blocks.performance import PAPER_CENTERS
 from neurobody.plotting import (
     plot_epoch_time_course,
@@ -35,7 +39,7 @@ from neurobody.plotting import (
     plot_region_bars,
     plot_visits_map,
 )
-from neurobody.recording import Run
+from neurobody.recording import EventLog, Run
 from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter
 
@@ -237,6 +241,42 @@ def test_performance_histograms_sum_to_visits_and_duration():
 def lorenz(t, y, sigma=10.0, rho=28.0, beta=8.0 / 3.0):
     x, v, z = y.unbind(-1)
     return torch.stack([sigma * (v - x), x * (rho - z) - v, x * v - beta * z], dim=-1)
+
+
+def test_phase_wander_tells_a_locked_run_from_a_moving_one():
+    k = torch.arange(20, dtype=torch.float64)
+    locked = torch.ones(20, 2, dtype=torch.float64)
+    moving = torch.stack([wrap(0.5 * k), torch.zeros(20, dtype=torch.float64)], dim=-1)  # 0.5 rad a revolution
+    batch = torch.cat([torch.zeros(20), torch.ones(20)]).long()
+    step, cells = phase_wander(batch, torch.cat([k, k]), torch.cat([locked, moving]), 3, after=5.0, bins=10)
+    assert float(step[0]) == 0.0 and float(cells[0]) == pytest.approx(0.01)
+    assert float(step[1]) == pytest.approx(0.5)  # across the wrap too
+    assert float(cells[1]) == pytest.approx(0.1)  # 15 points along phi_12 fill its row of 10 cells
+    assert math.isnan(float(step[2])) and float(cells[2]) == 0.0  # no points
+
+
+def test_random_phases_are_seeded_and_start_cpg1_at_zero():
+    a, b = random_phases(5, seed=3), random_phases(5, seed=3)
+    assert torch.equal(a, b) and not torch.equal(a, random_phases(5, seed=4))
+    assert a.shape == (5, 3) and bool((a[:, 0] == 0).all())
+    assert bool(((a >= -math.pi) & (a < math.pi)).all())
+
+
+def test_landscape_from_events():
+    # run 0 settles at the in-phase point, run 1 wanders off; run 2 has no points
+    points = [[0.3, 0.0], [0.05, 0.0], [0.01, 0.0], [1.0, 1.0], [2.0, 2.0], [2.5, 2.0]]
+    ev = EventLog(
+        torch.tensor([0, 0, 0, 1, 1, 1]),
+        torch.arange(6, dtype=torch.float64),
+        torch.tensor(points, dtype=torch.float64),
+    )
+    initial = torch.tensor([[0.1, 0.0], [1.0, 1.0], [0.0, 0.0]], dtype=torch.float64)
+    land = Landscape.from_events(ev, initial, homosynaptic_weights(3), 10.0, k=2)
+    torch.testing.assert_close(land.final[:2], torch.tensor([[0.01, 0.0], [2.5, 2.0]], dtype=torch.float64))
+    assert land.ended_near().tolist() == [True, False, False]
+    assert land.converged().tolist() == [True, False, False]
+    drift = land.drift()
+    assert float(drift[0]) == pytest.approx(0.09) and math.isnan(float(drift[2]))
 
 
 def test_lorenz_has_a_positive_exponent():

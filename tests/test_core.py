@@ -138,6 +138,26 @@ def test_streamed_run_loads_back_and_resumes_exactly(tmp_path):
     assert torch.equal(reloaded.records["osc", "q"], whole.records["osc", "q"])
 
 
+def test_select_takes_part_of_a_batch_as_a_run():
+    omega = torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)
+    circuit = Circuit(
+        {"osc": Oscillator(omega=omega), "count": CrossingCounter()},
+        wires=["osc.q -> count.u"],
+        constants={"osc.f": 0.0},
+    )
+    run = Simulator(circuit, dt=0.01, record=["osc.q"], every=10, progress=False).run(circuit.initial_state(3), 10.0)
+    part = run.select(1, 3)
+    assert torch.equal(part.records["osc", "q"], run.records["osc", "q"][1:])
+    assert torch.equal(part.state["osc", "q"], run.state["osc", "q"][1:])
+    whole = run.events["count.up"]
+    assert set(part.events["count.up"].batch.tolist()) == {0, 1}
+    for b in (0, 1):  # renumbered from the start of the part
+        assert torch.equal(part.events["count.up"].of(b).time, whole.of(b + 1).time)
+    assert len(part.events["count.up"]) < len(whole)
+    with pytest.raises(ValueError, match="start < stop"):
+        run.select(2, 2)
+
+
 def test_nonfinite_state_stops_the_run_and_keeps_the_records(tmp_path):
     circuit = Circuit({"boom": Exploder(), "osc": Oscillator()}, constants={"osc.f": 0.0})
     sim = Simulator(circuit, dt=0.01, record=["osc.q"], every=5, chunk=5, progress=False)

@@ -14,7 +14,17 @@ from .landscape_learning import (
     regenerate_landscapes,
 )
 from .lyapunov import largest_lyapunov, lyapunov_of_circuit
-from .phase_space import circular_mean, cluster_points, density_map, last_points, phase_grid, torus_distance, wrap
+from .phase_space import (
+    circular_mean,
+    cluster_points,
+    density_map,
+    last_points,
+    phase_grid,
+    phase_wander,
+    random_phases,
+    torus_distance,
+    wrap,
+)
 from .visits import (
     PERFORMANCE_BINS,
     REGIONS,
@@ -40,6 +50,8 @@ __all__ = [
     "density_map",
     "last_points",
     "phase_grid",
+    "phase_wander",
+    "random_phases",
     "torus_distance",
     "wrap",
     "NEXT_PATTERN_RULES",

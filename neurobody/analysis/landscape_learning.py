@@ -40,8 +40,17 @@ from ..architectures.paper import PaperConfig
 from ..blocks.motor import homosynaptic_weights
 from ..blocks.performance import landscape as performance_landscape
 from ..circuit import Circuit
+from ..recording import EventLog
 from ..simulator import Simulator
-from .phase_space import circular_mean, cluster_points, density_map, last_points, phase_grid, wrap
+from .phase_space import (
+    circular_mean,
+    cluster_points,
+    density_map,
+    last_points,
+    phase_grid,
+    torus_distance,
+    wrap,
+)
 from .visits import REGIONS, region_index
 
 __all__ = [
@@ -92,6 +101,25 @@ class Landscape:
     spread: Tensor
     duration: float
 
+    @classmethod
+    def from_events(cls, events: EventLog, initial: Tensor, weights: Tensor, duration: float, k: int = 10) -> Landscape:
+        """The landscape of a grid's run from its phase monitor's events (``"phase.phase"``) of
+        exactly the grid's systems: system ``i`` started at ``initial[i]`` (phi_12, phi_13)
+        ``[G, 2]``, with reflex weights ``weights [n, 2n]``, for ``duration`` s. ``final`` and
+        ``spread`` come from the last ``k`` points of each run (:func:`last_points`); use
+        :meth:`~neurobody.recording.Run.select` to take a grid out of a larger batch."""
+        last, spread = last_points(events.batch, events.values, len(initial), k=k)
+        return cls(
+            weights=weights.clone(),
+            initial=initial.clone(),
+            points=wrap(events.values),
+            times=events.time.clone(),
+            system=events.batch.clone(),
+            final=last[:, -1].clone(),
+            spread=spread.clone(),
+            duration=duration,
+        )
+
     def converged(self, tolerance: float = 0.05) -> Tensor:
         """Which runs ended at a point attractor (their last points within ``tolerance`` rad) ``[G]``."""
         return self.spread < tolerance
@@ -113,6 +141,15 @@ class Landscape:
         ok = self.converged(tolerance)
         counts = torch.bincount(region_index(self.final[ok]), minlength=len(REGIONS))
         return {r: int(c) for r, c in zip(REGIONS, counts, strict=True)}
+
+    def ended_near(self, point: Sequence[float] = (0.0, 0.0), radius: float = 0.3) -> Tensor:
+        """Which runs ended within ``radius`` rad of ``point`` (the in-phase point by default),
+        converged or not ``[G]``."""
+        return torus_distance(self.final, torch.as_tensor(point, dtype=self.final.dtype)) < radius
+
+    def drift(self) -> Tensor:
+        """How far each run's last point lies from its start (rad; NaN without points) ``[G]``."""
+        return torus_distance(self.final, self.initial)
 
     def attractors(self, tolerance: float = 0.05, radius: float = 0.3) -> list[dict]:
         """Clusters of the converged end points (centre and number of runs), largest first."""
@@ -251,24 +288,12 @@ def _run_landscapes(
     state = initial_state_with_weights(sim.circuit, weights.repeat_interleave(grid, dim=0))
     duration = revolutions * period
     run = sim.run(state, duration)
-    ev = run.events["phase.phase"]
-    last, spread = last_points(ev.batch, ev.values, copies * grid, k=k)
-    out = []
-    for c in range(copies):
-        sel = (ev.batch >= c * grid) & (ev.batch < (c + 1) * grid)
-        out.append(
-            Landscape(
-                weights=weights[c].clone(),
-                initial=phases[:, 1:3].clone(),
-                points=wrap(ev.values[sel]),
-                times=ev.time[sel].clone(),
-                system=ev.batch[sel] - c * grid,
-                final=last[c * grid : (c + 1) * grid, -1].clone(),
-                spread=spread[c * grid : (c + 1) * grid].clone(),
-                duration=duration,
-            )
+    return [
+        Landscape.from_events(
+            run.select(c * grid, (c + 1) * grid).events["phase.phase"], phases[:, 1:3], weights[c], duration, k
         )
-    return out
+        for c in range(copies)
+    ]
 
 
 def regenerate_landscapes(

@@ -20,9 +20,11 @@ __all__ = [
     "torus_distance",
     "circular_mean",
     "phase_grid",
+    "random_phases",
     "cluster_points",
     "density_map",
     "last_points",
+    "phase_wander",
 ]
 
 
@@ -54,6 +56,15 @@ def phase_grid(size: int, xi: float = 0.01, seed: int = 0, n_oscillators: int = 
     phases[:, 1] = g12.flatten()
     phases[:, 2] = g13.flatten()
     phases[:, 1:3] = wrap(phases[:, 1:3] + dev)
+    return phases
+
+
+def random_phases(count: int, seed: int = 0, n_oscillators: int = 3) -> Tensor:
+    """``count`` random initial phases ``[count, n_oscillators]`` from a generator seeded with
+    ``seed``: oscillator 1 at 0, the others uniform on the circle (in ``[-pi, pi)``)."""
+    gen = torch.Generator().manual_seed(seed)
+    phases = torch.zeros(count, n_oscillators, dtype=torch.float64)
+    phases[:, 1:] = wrap(2 * math.pi * torch.rand(count, n_oscillators - 1, generator=gen, dtype=torch.float64))
     return phases
 
 
@@ -98,3 +109,26 @@ def last_points(batch: Tensor, values: Tensor, n_systems: int, k: int = 1) -> tu
     mean = circular_mean(out, dim=1)
     spread = torus_distance(out, mean[:, None]).amax(dim=1)
     return out, spread
+
+
+def phase_wander(
+    batch: Tensor, time: Tensor, values: Tensor, n_systems: int, after: float = 0.0, bins: int = 10
+) -> tuple[Tensor, Tensor]:
+    """How much each system's phases wander: its Poincare points (events ``batch``, ``time``,
+    ``values [M, 2]``) from time ``after`` on.
+
+    Returns ``(step, cells)``, each ``[n_systems]``: the mean torus distance between successive
+    points (the phase change per revolution, rad; NaN with fewer than two points) and the
+    fraction of the ``bins`` x ``bins`` cells of the torus the points fell in (0 without points;
+    at most the number of points over ``bins**2``). A locked run has a step near 0 and one cell.
+    """
+    step = torch.full((n_systems,), float("nan"), dtype=torch.float64)
+    cells = torch.zeros(n_systems, dtype=torch.float64)
+    late = time >= after
+    for b in range(n_systems):
+        pts = values[late & (batch == b)]
+        if len(pts) > 1:
+            step[b] = torus_distance(pts[1:], pts[:-1]).mean()
+        if len(pts):
+            cells[b] = float((density_map(pts, bins) > 0).sum()) / bins**2
+    return step, cells

@@ -44,9 +44,15 @@ __all__ = ["PaperConfig", "paper_circuit", "paper_wires"]
 class PaperConfig:
     """Every parameter and reading of the paper's neural system (the paper's values by default).
 
-    Structural readings (fixed per circuit):
+    Readings:
         ib_sign: the sign of S^Ib in the SAM's raw signal (eq 4 prints +1). Default -1: only a
             negative net length feedback gives the paper's landscape (autogenic Ib inhibition).
+            A float or ``[B]`` (it is a weight in the SAM).
+        phase_offset: the offset of the angle read-out and of the CPGs' initial phases (rad;
+            float or ``[B]``).
+        prestretch: the body's anchor distance in rest lengths (float or ``[B]``).
+
+    Structural readings (strings, fixed per circuit):
         amplitude: eq (6)'s amplitude, ``"rms"`` (the text: root of the mean square) or
             ``"abs"`` (the printed sqrt((I - Ibar)^2) = |I - Ibar|).
         ed_rule: eq (10), ``"text"`` (E_d falls five times slower than it rises) or
@@ -65,7 +71,7 @@ class PaperConfig:
     tau: float | Tensor = 1.0
     period: float = PERIOD
     spindle_weight: float | Tensor = 0.6
-    ib_sign: float = -1.0
+    ib_sign: float | Tensor = -1.0
     amplitude: str = "rms"
     g: float | Tensor = 0.1
     reference_length: float | Tensor = 1.0
@@ -76,7 +82,7 @@ class PaperConfig:
     learning: float | Tensor = 1.0
     learning_target: str = "alpha"
     phase_definition: str = "angle"
-    phase_offset: float = math.pi
+    phase_offset: float | Tensor = math.pi
     performance: str = "landscape"
     centers: tuple[tuple[float, ...], ...] = PAPER_CENTERS
     heights: tuple[float, ...] = PAPER_HEIGHTS
@@ -90,7 +96,7 @@ class PaperConfig:
     #: the step recipes use with this configuration (the paper's is 0.001)
     dt: float = 0.01
     #: the body's anchor distance in units of the rest length (1 = the printed geometry)
-    prestretch: float = 2.0
+    prestretch: float | Tensor = 2.0
 
     @classmethod
     def printed(cls, **changes) -> PaperConfig:

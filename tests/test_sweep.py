@@ -1,0 +1,85 @@
+"""The sweep over the paper's ambiguous choices (recipes/massspring_sweep.py): configurations are
+batched by circuit, identical runs are shared, a batched configuration gives what it gives alone,
+and a tiny sweep writes its folders, summary and table."""
+
+from __future__ import annotations
+
+import importlib
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+#: a tiny setting: eager, a coarse step, a 2 x 2 grid, a few revolutions
+TINY = ["--grid", "2", "--revolutions", "4", "--wander-runs", "2", "--wander-after", "1", "--late", "2"]
+TINY += ["--dt", "0.05", "--eager", "--no-progress"]
+
+
+@pytest.fixture
+def sweep(monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+    return importlib.import_module("massspring_sweep")
+
+
+def test_batches_group_by_circuit_and_share_identical_runs(sweep):
+    names = ("default", "prestretch_3", "ed_printed", "timing_phase")
+    configs = {n: sweep.CONFIGURATIONS[n][1] for n in names}
+    assert sweep.batches(configs) == [[["default"], ["prestretch_3"]], [["ed_printed"]], [["timing_phase"]]]
+    # with mu held, eq (10)'s reading does not enter: ed_printed shares the default's runs
+    held = {n: sweep.with_mu_held(c) for n, c in configs.items()}
+    assert sweep.batches(held) == [[["default", "ed_printed"], ["prestretch_3"]], [["timing_phase"]]]
+    one = sweep.batch_config([configs["default"], configs["prestretch_3"]], 2, learning=0.0)
+    assert one.prestretch.tolist() == [2.0, 2.0, 3.0, 3.0] and one.ib_sign.tolist() == [-1.0] * 4
+    assert one.learning == 0.0
+
+
+def test_unknown_configuration_is_refused(sweep):
+    with pytest.raises(SystemExit):
+        sweep.parse_args(["--configs", "default,nonsense"])
+
+
+def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
+    out = tmp_path / "sweep"
+    names = ["default", "prestretch_3", "ed_printed"]
+    explore = ["--explore", "--explore-periods", "4", "--explore-seeds", "1"]
+    summary = sweep.main(["--out", str(out), "--configs", ",".join(names)] + explore + TINY)
+    results = summary["configurations"]
+    assert list(results) == names
+    for name in names:
+        r = results[name]
+        assert {"description", "config", "landscape", "wander", "explore", "landscape_runs_shared_by"} <= set(r)
+        assert r["landscape"]["systems"] == 5 and len(r["landscape"]["final_points"]) == 5  # 2 x 2 and (0, 0)
+        assert r["landscape"]["in_phase_stable"] in (True, False)
+        assert {"clusters", "in_phase_runs", "in_phase_stable", "final_mass_radius_mean"} <= set(r["landscape"])
+        assert r["wander"]["runs"] == 2 and r["wander"]["z"] == pytest.approx(0.41)
+        assert 0 < r["wander"]["cells_visited_fraction"] <= 1
+        assert {"d", "e"} == set(r["explore"]["claims"])
+        for f in ("summary.json", "landscape.png", "wander.png"):
+            assert (out / name / f).stat().st_size > 0, (name, f)
+    assert results["ed_printed"]["landscape_runs_shared_by"] == ["default", "ed_printed"]
+    assert results["ed_printed"]["landscape"] == results["default"]["landscape"]
+    assert results["prestretch_3"]["landscape"]["final_points"] != results["default"]["landscape"]["final_points"]
+    # the explorations do differ in eq (10): ed_printed is a batch of its own there
+    assert results["ed_printed"]["explore"]["explore_batch"] != results["default"]["explore"]["explore_batch"]
+    saved = json.loads((out / "sweep_summary.json").read_text())
+    assert list(saved["configurations"]) == names
+    assert [b["stage"] for b in saved["batches"]] == ["landscape", "explore", "explore"]
+    rows = [line for line in (out / "sweep_table.md").read_text().splitlines() if line.startswith("| ")]
+    assert len(rows) == 1 + len(names) and rows[1].startswith("| default |")
+    with pytest.raises(SystemExit, match="not empty"):
+        sweep.main(["--out", str(out)])
+
+    # prestretch_3 alone gives what it gave in the batch
+    alone = sweep.parse_args(["--out", str(tmp_path / "alone"), "--configs", "prestretch_3"] + TINY)
+    alone.out.mkdir()
+    solo, _ = sweep.landscapes_and_wander(
+        alone, {"prestretch_3": sweep.CONFIGURATIONS["prestretch_3"][1].with_(dt=0.05)}
+    )
+    torch.testing.assert_close(
+        torch.tensor(solo["prestretch_3"]["landscape"]["final_points"]),
+        torch.tensor(results["prestretch_3"]["landscape"]["final_points"]),
+        rtol=0,
+        atol=1e-12,
+    )
