@@ -71,6 +71,10 @@ _JOINT_TYPE_NAMES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
 _DIVERGENCE_WARNINGS = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1)
 assert int(mujoco.mjtWarning.mjWARN_BADQVEL) in range(_DIVERGENCE_WARNINGS.start, _DIVERGENCE_WARNINGS.stop)
 _IB_KINDS = ("tension", "force")
+# everything a simulation's future depends on (time, qpos, qvel, act, warm start, ctrl, ...)
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+# the costly parts of a frame under software GL
+_EFFECTS = (mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_SKYBOX)
 
 
 class BodyUnstableError(RuntimeError):
@@ -108,6 +112,9 @@ class MuscleSpec:
         damping: the muscle damping ``c`` (eq 15), N m s / rad; ``None`` takes the body's default.
         ib_joint: if set, the pair's Ib signal is this joint's angle, fed with opposite signs to
             the two muscles (the swimmer's passive fin, section 4.5.1) instead of muscle tension.
+        ib_joint_sign: which muscle gets which sign: the extensor's Ib is ``ib_joint_sign``
+            times the angle, the flexor's its negative (+1: the flexor feels the angle that
+            opposes its pull, as a load).
     """
 
     joint: str
@@ -116,6 +123,7 @@ class MuscleSpec:
     stiffness_scale: float | None = None
     damping: float | None = None
     ib_joint: str | None = None
+    ib_joint_sign: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -203,11 +211,19 @@ class _BatchBackend:
         self.batch = Batch(model, nsim=nsim, nthread=nthread)
         self.qpos, self.qvel, self.ctrl = (self.batch.bind(f) for f in ("qpos", "qvel", "ctrl"))
         self.sensordata = self.batch.bind("sensordata")
+        self.site_xpos = self.batch.bind("site_xpos")
         self.warnings = self.batch.warning[:, :, 1]  # live, writable counts, [B, mjNWARNING]
         self._model = model
 
     def reset(self) -> None:
         self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_VEL)
+
+    def get_state(self) -> np.ndarray:
+        return self.batch.state.copy()
+
+    def set_state(self, state: np.ndarray) -> None:
+        self.batch.state[:] = state
+        self.batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
 
     def step(self, nstep: int) -> None:
         """``nstep`` physics steps, then the position and velocity stages (sensors) at the new state."""
@@ -235,7 +251,9 @@ class _LoopBackend:
         self.qvel = np.zeros((nsim, model.nv))
         self.ctrl = np.zeros((nsim, model.nu))
         self.sensordata = np.zeros((nsim, model.nsensordata))
+        self.site_xpos = np.zeros((nsim, model.nsite, 3))
         self.warnings = np.zeros((nsim, len(self._datas[0].warning)), dtype=np.int32)
+        self._nstate = mujoco.mj_stateSize(model, _STATE)
 
     def reset(self) -> None:
         for d in self._datas:
@@ -253,9 +271,23 @@ class _LoopBackend:
             mujoco.mj_step1(self._model, d)  # sensors at the new state, as Batch's mjSTAGE_VEL
         self._pull()
 
+    def get_state(self) -> np.ndarray:
+        state = np.empty((len(self._datas), self._nstate))
+        for d, row in zip(self._datas, state, strict=True):
+            mujoco.mj_getState(self._model, d, row, _STATE)
+        return state
+
+    def set_state(self, state: np.ndarray) -> None:
+        for d, row in zip(self._datas, state, strict=True):
+            mujoco.mj_setState(self._model, d, row, _STATE)
+            mujoco.mj_step1(self._model, d)
+        self.ctrl[:] = [d.ctrl for d in self._datas]
+        self._pull()
+
     def _pull(self) -> None:
         for i, d in enumerate(self._datas):
             self.qpos[i], self.qvel[i], self.sensordata[i] = d.qpos, d.qvel, d.sensordata
+            self.site_xpos[i] = d.site_xpos
             for w in range(_DIVERGENCE_WARNINGS.start, _DIVERGENCE_WARNINGS.stop):
                 self.warnings[i, w] = d.warning[w].number
 
@@ -453,6 +485,8 @@ class MujocoBody(ExternalBody):
         self._damping = np.repeat([p.damping for p in pairs], 2)
         ib_joint = [p.ib_joint for p in pairs for _ in range(2)]
         self._ib_muscles = np.array([i for i, j in enumerate(ib_joint) if j is not None], dtype=int)
+        ib_sign = np.repeat([p.ib_joint_sign for p in pairs], 2)
+        self._ib_gain = (self._gear * ib_sign)[self._ib_muscles]
         self._ib_qadr = np.array([int(m.joint(j).qposadr[0]) for j in ib_joint if j is not None], dtype=int)
         com = int(m.sensor("neurobody_subtreecom").adr[0])
         vel = int(m.sensor("neurobody_subtreelinvel").adr[0])
@@ -529,7 +563,8 @@ class MujocoBody(ExternalBody):
         """Muscle ``length``, ``velocity``, ``ib`` ``[B, N]``; the root subtree's ``com_pos``, ``com_vel`` ``[B, 3]``.
 
         ``ib`` is eq 4's ``S^Ib`` (or the actuator force), or for pairs with an ``ib_joint`` that
-        joint's angle times the muscle's gear. The tensors are float64 views of one fresh array.
+        joint's angle times the muscle's gear and the pair's ``ib_joint_sign``. The tensors are
+        float64 views of one fresh array.
         """
         n = self.n_muscles
         out = np.empty((self.batch_size, 3 * n + 6))
@@ -540,7 +575,7 @@ class MujocoBody(ExternalBody):
         else:
             out[:, 2 * n : 3 * n] = self._force(length, velocity, u)
         if self._ib_muscles.size:
-            out[:, 2 * n + self._ib_muscles] = self._gear[self._ib_muscles] * self._sim.qpos[:, self._ib_qadr]
+            out[:, 2 * n + self._ib_muscles] = self._ib_gain * self._sim.qpos[:, self._ib_qadr]
         out[:, 3 * n :] = self._sim.sensordata[:, self._com_cols]
         flat = torch.from_numpy(out)
         return dict(zip(BODY_OUTPUTS, torch.split(flat, (n, n, n, 3, 3), dim=1), strict=True))
@@ -550,13 +585,48 @@ class MujocoBody(ExternalBody):
         adr = [int(self.model.joint(j).qposadr[0]) for j in joints]
         return self._sim.qpos[:, adr].copy()
 
+    def site_positions(self, sites: Sequence[str]) -> np.ndarray:
+        """The world positions of the named sites (fin tips, feet), ``[B, len(sites), 3]``."""
+        ids = [int(self.model.site(s).id) for s in sites]
+        return self._sim.site_xpos[:, ids].copy()
+
+    def get_state(self) -> np.ndarray:
+        """Every copy's full physics state (MuJoCo's ``mjSTATE_INTEGRATION``: time, ``qpos``, ``qvel``,
+        controls, the solver's warm start, ...), ``[B, S]``: what :meth:`set_state` needs to continue
+        a simulation exactly (to replay a stretch of a long run from a checkpoint)."""
+        return self._sim.get_state()
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore states taken by :meth:`get_state` (``[B, S]``); the outputs follow at once."""
+        state = np.asarray(state, dtype=np.float64)
+        expected = (self.batch_size, mujoco.mj_stateSize(self.model, _STATE))
+        if state.shape != expected:
+            raise ValueError(f"state has shape {state.shape}, expected {expected}")
+        if not np.allclose(state[:, 0], state[0, 0]):
+            raise ValueError("the copies of a batch share one clock; got states of different times")
+        self._sim.set_state(state)
+        self._steps = round(float(state[0, 0]) / self.physics_dt)
+
     # ------------------------------------------------------------------ rendering
     def render(
-        self, index: int = 0, width: int = 640, height: int = 480, camera: str | int | None = None
+        self,
+        index: int = 0,
+        width: int = 640,
+        height: int = 480,
+        camera: str | int | None = None,
+        trails: Sequence[np.ndarray] = (),
+        trail_colours: Sequence[Sequence[float]] | None = None,
+        trail_width: float = 2.0,
+        effects: bool = True,
     ) -> np.ndarray:
         """An RGB frame ``[height, width, 3]`` (uint8) of batch element ``index`` (``MUJOCO_GL=egl`` by default).
 
         ``camera`` is a camera name or id of the model, or ``None`` for MuJoCo's free camera.
+        ``trails`` are polylines ``[T, 3]`` in world coordinates (e.g. past fin-tip or foot
+        positions from :meth:`site_positions`, Figures 13 and 16) drawn into the scene as lines
+        ``trail_width`` pixels wide, each in its colour of ``trail_colours`` (RGBA).
+        ``effects=False`` turns reflections, shadows and the skybox off: with software GL (Mesa)
+        a frame then renders about ten times faster.
         """
         key = (int(width), int(height))
         if key not in self._renderers:
@@ -569,6 +639,11 @@ class MujocoBody(ExternalBody):
                 ) from err
         renderer = self._renderers[key]
         renderer.update_scene(self._sim.data(index), camera=-1 if camera is None else camera)
+        for flag in _EFFECTS:
+            renderer.scene.flags[flag] = effects
+        colours = trail_colours or [(1.0, 0.2, 0.2, 1.0)] * len(trails)
+        for points, rgba in zip(trails, colours, strict=True):
+            _add_polyline(renderer.scene, np.asarray(points, dtype=np.float64), rgba, trail_width)
         return renderer.render()
 
     def close(self) -> None:
@@ -582,6 +657,21 @@ class MujocoBody(ExternalBody):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _add_polyline(scene: mujoco.MjvScene, points: np.ndarray, rgba: Sequence[float], width: float) -> None:
+    """Append the segments of ``points [T, 3]`` to ``scene`` as lines ``width`` pixels wide (as
+    many as it has room for)."""
+    rgba = np.asarray(rgba, dtype=np.float32)
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        if scene.ngeom >= scene.maxgeom:
+            return
+        if not np.linalg.norm(b - a) > 0:
+            continue
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.zeros(9), rgba)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
+        scene.ngeom += 1
 
 
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 30.0) -> Path:

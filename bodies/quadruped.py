@@ -60,7 +60,8 @@ def simple_quadruped(
     sliding friction of feet and floor; ``joint_damping`` (N m s / rad) and ``armature``
     (kg m^2) apply to every hinge. ``timestep`` is 2 ms, twice the paper's RK4 step (section
     4.1): on the ground the integrator's drift does not show, and 1 ms costs twice the time.
-    Cameras ``side`` and ``top`` follow the body.
+    Cameras ``side`` and ``top`` follow the body; sites ``foot_<leg>`` mark the soles (Figure
+    16's foot traces).
     """
     root = mjcf.RootElement(model="simple_quadruped")
     root.compiler.angle = "radian"
@@ -130,6 +131,7 @@ def simple_quadruped(
             density=leg_density,
             rgba=(0.2, 0.7, 0.9, 1),
         )
+        thigh.add("site", name=f"foot_{leg}", pos=(leg_reach, 0, -leg_drop - foot_radius), size=(0.005,))
     return root
 
 

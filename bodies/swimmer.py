@@ -7,7 +7,7 @@ torsional spring": here MuJoCo's linear spring plus the fluid's quadratic forces
 (slide x, slide y, hinge z) keep the motion in the x-y plane ("effectively 2D dynamics"). The
 water is MuJoCo's ellipsoid fluid model (density 1000 kg/m^3, viscosity 0.0009 Pa s), gravity
 is off. The Ib signal of an arm's pair is its fin's bending angle, with opposite signs to the two
-muscles (section 4.5.1).
+muscles (section 4.5.1; which gets which: :data:`FIN_IB_SIGN`).
 
 Default dimensions (all parameters of :func:`three_fin_swimmer`): disc radius 5 cm, 2 cm thick;
 arms 10 cm long, 8 mm in radius; fins 8 cm long, 5 cm high, 4 mm thick; every part at the
@@ -25,7 +25,17 @@ from dm_control import mjcf  # noqa: E402
 
 from .mujoco_body import MujocoBody, MuscleMap, MuscleSpec  # noqa: E402
 
-__all__ = ["three_fin_swimmer", "swimmer_muscles", "swimmer_body"]
+__all__ = ["FIN_IB_SIGN", "three_fin_swimmer", "swimmer_muscles", "swimmer_body"]
+
+#: Which CPG of an arm gets which sign of the fin's bending angle (section 4.5.1: "fed, with
+#: opposite signs, to the sensor adaptation modules of the corresponding pair of CPGs"; the paper
+#: does not say which): -1 feeds the flexor +angle and the extensor -angle. With the SAM's
+#: autogenic Ib sign (PaperConfig.ib_sign = -1) the flexor's CPG then receives minus the angle,
+#: as eq (4) printed (+S^Ib) would with the fin angle read as the load on the flexor (+1). The
+#: choice shapes the swimmer's landscape: over 120 s, 8 basic systems (no learning) settled at
+#: E = 0.13-0.71 (median 0.49) with -1, against E = 0.03-0.09 (a turning, nearly travelling-wave
+#: pattern) with +1 and 0.07-0.4 without the fin signal (E = 1: the hand-set gait).
+FIN_IB_SIGN = -1.0
 
 
 def three_fin_swimmer(
@@ -115,12 +125,19 @@ def three_fin_swimmer(
 
 
 def swimmer_muscles(
-    n_arms: int = 3, *, rest_angle: float = 0.6, stiffness_scale: float = 0.3, damping: float = 0.01
+    n_arms: int = 3,
+    *,
+    rest_angle: float = 0.6,
+    stiffness_scale: float = 0.3,
+    damping: float = 0.01,
+    fin_ib_sign: float = FIN_IB_SIGN,
 ) -> MuscleMap:
     """A muscle pair on each arm hinge, whose Ib signal is the fin's bending angle (section 4.5.1).
 
     ``rest_angle`` (rad) is also the largest arm swing the pair can hold (Figure 10's caption);
-    ``stiffness_scale`` is in N m / rad per unit stiffness, ``damping`` in N m s / rad.
+    ``stiffness_scale`` is in N m / rad per unit stiffness, ``damping`` in N m s / rad;
+    ``fin_ib_sign`` is the pairs' :attr:`~bodies.mujoco_body.MuscleSpec.ib_joint_sign` (see
+    :data:`FIN_IB_SIGN`).
     """
     return MuscleMap(
         tuple(
@@ -131,6 +148,7 @@ def swimmer_muscles(
                 stiffness_scale=stiffness_scale,
                 damping=damping,
                 ib_joint=f"fin_{i}",
+                ib_joint_sign=fin_ib_sign,
             )
             for i in range(n_arms)
         )
@@ -144,6 +162,7 @@ def swimmer_body(
     rest_angle: float = 0.6,
     stiffness_scale: float = 0.3,
     damping: float = 0.01,
+    fin_ib_sign: float = FIN_IB_SIGN,
     body_kwargs: dict | None = None,
     **model_kwargs,
 ) -> MujocoBody:
@@ -152,5 +171,7 @@ def swimmer_body(
     ``model_kwargs`` go to :func:`three_fin_swimmer`, ``body_kwargs`` to :class:`MujocoBody`
     (``timestep``, ``integrator``, ``k0``, ``nthread``, ...).
     """
-    muscles = swimmer_muscles(n_arms, rest_angle=rest_angle, stiffness_scale=stiffness_scale, damping=damping)
+    muscles = swimmer_muscles(
+        n_arms, rest_angle=rest_angle, stiffness_scale=stiffness_scale, damping=damping, fin_ib_sign=fin_ib_sign
+    )
     return MujocoBody(three_fin_swimmer(n_arms, **model_kwargs), muscles, batch_size=batch, **(body_kwargs or {}))

@@ -39,6 +39,7 @@ __all__ = [
 #: Figure 11's thresholds: E < LOW_E is very poor (black), E > HIGH_E high performing (red).
 LOW_E, HIGH_E = 0.2, 0.6
 _LEVELS = np.linspace(LOW_E, HIGH_E, 5)
+#: Figure 11's colour code as a colour map and norm (use with ``extend="both"`` colour bars).
 E11_CMAP = ListedColormap(matplotlib.colormaps["jet"](np.linspace(0.05, 0.8, len(_LEVELS) - 1))).with_extremes(
     under="k", over="red"
 )
@@ -55,7 +56,7 @@ class ExplorationGroup:
     Attributes:
         label: e.g. ``"basic"``.
         visits: its :class:`~neurobody.analysis.locomotion.LimbVisit` s, all systems together.
-        points: the limb phase differences of its stable samples ``[M, d]`` (rad).
+        points: the limb phase differences of the samples in its visits ``[M, d]`` (rad).
         values: their performance ``[M]``.
     """
 
@@ -154,7 +155,7 @@ def _bins(groups: Sequence[ExplorationGroup]) -> np.ndarray:
 
 
 def plot_limb_phase_exploration(groups: Sequence[ExplorationGroup], path: str | Path, title: str = "") -> None:
-    """Figure 11: per system kind, (A1/B1) the limb phase differences of the stable samples
+    """Figure 11: per system kind, (A1/B1) the limb phase differences of the samples in visits
     coloured by performance (black E < 0.2, blue to red 0.2-0.6, red > 0.6) with each visit's
     point of highest performance outlined, and (A2-A3/B2-B3) the visit count and the visit
     duration per bin of the visit's highest performance."""
@@ -187,18 +188,27 @@ def plot_limb_phase_exploration(groups: Sequence[ExplorationGroup], path: str | 
             ax.set_ylabel(ylabel)
             ax.set_title(f"{'AB'[r % 2]}{c + 2} {g.label}: {len(g.visits)} visits", fontsize=9)
             ax.set_xticks(edges[::2])
+            if c == 0:
+                ax.yaxis.get_major_locator().set_params(integer=True)
     _save(fig, path, title)
 
 
-def plot_visit_performance(groups: Sequence[ExplorationGroup], path: str | Path, title: str = "") -> None:
-    """Figure 12: (left) the time course of the highest performance of each visit, one panel per
-    system kind, colour coded as Figure 11; (right) the limb phases of the visits superposed, the
-    first kind (basic, blue) over the second (adaptation, red), those above E = 0.6 marked by cyan
-    circles (first kind) and yellow crosses (second)."""
+def plot_visit_performance(
+    groups: Sequence[ExplorationGroup], duration: float, path: str | Path, title: str = ""
+) -> None:
+    """Figure 12: (left) the time course of the highest performance of each visit over the
+    ``duration`` explored, one panel per system kind, colour coded as Figure 11; (right) the limb
+    phases of the visits superposed, the second kind (adaptation, red) under the first (basic,
+    blue), those above E = 0.6 marked by cyan circles (first kind) and yellow crosses (second)."""
     fig = plt.figure(figsize=(12, 3.2 * len(groups)))
     grid = fig.add_gridspec(len(groups), 2, width_ratios=(1.6, 1))
+    top = max([1.0] + [v.max_e for g in groups for v in g.visits])
+    first = None
     for r, g in enumerate(groups):
-        ax = fig.add_subplot(grid[r, 0])
+        ax = fig.add_subplot(grid[r, 0], sharex=first, sharey=first)
+        first = first or ax
+        ax.set_ylim(0, 1.05 * top)
+        ax.set_xlim(0, duration)
         t = np.array([v.time_at_max for v in g.visits], dtype=float)
         e = np.array([v.max_e for v in g.visits], dtype=float)
         ax.scatter(t, e, s=14, c=e, cmap=E11_CMAP, norm=E11_NORM, edgecolors="k", linewidths=0.3)
@@ -207,16 +217,18 @@ def plot_visit_performance(groups: Sequence[ExplorationGroup], path: str | Path,
         ax.set_title(f"{g.label}: {len(g.visits)} visits, {int((e > HIGH_E).sum())} above E = {HIGH_E}", fontsize=9)
         ax.set_xlabel("time (s)")
     ax = fig.add_subplot(grid[:, 1])
-    for k, g in enumerate(groups):
-        pts = _wrap(np.asarray(g.points, dtype=float))
+    j = min(1, np.asarray(groups[0].points).shape[-1] - 1)  # (phi_12, phi_13)
+    for k in reversed(range(len(groups))):  # the basic system's points on top, as in Figure 12
+        pts = _wrap(np.asarray(groups[k].points, dtype=float))
         if pts.size:
-            ax.scatter(pts[:, 0], pts[:, -1], s=3, c=_GROUP_COLOURS[k % 2], linewidths=0, label=g.label, alpha=0.6)
+            ax.scatter(pts[:, 0], pts[:, j], s=3, c=_GROUP_COLOURS[k % 2], linewidths=0, label=groups[k].label)
     for k, g in enumerate(groups):
         high = np.array([v.phi_at_max for v in g.visits if v.max_e > HIGH_E], dtype=float)
         if high.size:
-            ax.scatter(high[:, 0], high[:, -1], s=40, label=f"{g.label}, E > {HIGH_E}", **_HIGH_MARKERS[k % 2])
-    _phase_axes(ax, 0, np.asarray(groups[0].points).shape[-1] - 1)
-    ax.legend(fontsize=7, loc="lower left")
+            ax.scatter(high[:, 0], high[:, j], s=40, label=f"{g.label}, E > {HIGH_E}", **_HIGH_MARKERS[k % 2])
+    _phase_axes(ax, 0, j)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
     ax.set_title("visited limb phases superposed", fontsize=9)
     _save(fig, path, title)
 
@@ -229,44 +241,47 @@ def plot_snapshots(
     sites: np.ndarray,
     site_names: Sequence[str],
     path: str | Path,
+    colours: Sequence | None = None,
     title: str = "",
 ) -> None:
     """Figures 13 and 16: rendered snapshots of a behaviour left to right (each with its recent
     fin-tip or foot trails, if frames are given) above a top view of the whole stretch: the
-    centre-of-mass path (black) and the site traces, one colour per site, with the body's
-    position at each snapshot marked. ``time [T]``, ``com [T, 2+]``, ``sites [T, S, 3]``."""
+    centre-of-mass path (black) and the site traces, one colour per site (``colours``, e.g. the
+    trails' RGBA; matplotlib's cycle by default), with the body's position at each snapshot
+    marked. ``time [T]``, ``com [T, 2+]``, ``sites [T, S, 3]``."""
     n = len(frames)
     fig = plt.figure(figsize=(max(8.0, 2.6 * n), 7.5 if n else 4.5))
     grid = fig.add_gridspec(2 if n else 1, max(n, 1), height_ratios=(1, 1.3) if n else (1,))
     for k, (frame, t) in enumerate(zip(frames, frame_times, strict=True)):
         ax = fig.add_subplot(grid[0, k])
         ax.imshow(frame)
-        ax.set_title(f"t = {t:.1f} s", fontsize=9)
+        ax.set_title(f"{k + 1}: t = {t:.1f} s", fontsize=9)
         ax.axis("off")
     ax = fig.add_subplot(grid[-1, :])
     t = np.asarray(time, dtype=float)
     com = np.asarray(com, dtype=float)
     sites = np.asarray(sites, dtype=float).reshape(len(t), len(site_names), 3)
-    colours = plt.get_cmap("tab10")
+    colours = colours or [f"C{s % 10}" for s in range(len(site_names))]
     for s, name in enumerate(site_names):
-        ax.plot(sites[:, s, 0], sites[:, s, 1], lw=0.6, color=colours(s % 10), label=name)
+        ax.plot(sites[:, s, 0], sites[:, s, 1], lw=0.6, color=colours[s], label=name)
     ax.plot(com[:, 0], com[:, 1], "k", lw=1.4, label="centre of mass")
-    for ft in frame_times:
+    ax.plot(com[0, 0], com[0, 1], "k*", ms=10, label="start")
+    for k, ft in enumerate(frame_times):
         i = int(np.clip(np.searchsorted(t, ft), 0, len(t) - 1))
         ax.plot(com[i, 0], com[i, 1], "ko", ms=5, mfc="w")
-    ax.plot(com[0, 0], com[0, 1], "k>", ms=7)
+        ax.annotate(str(k + 1), (com[i, 0], com[i, 1]), textcoords="offset points", xytext=(5, 5), fontsize=8)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(fontsize=7, loc="best")
-    ax.set_title(f"top view, t = {t[0]:.1f}-{t[-1]:.1f} s (white dots: the snapshots)", fontsize=9)
+    ax.set_title(f"top view, t = {t[0]:.1f}-{t[-1]:.1f} s (numbered dots: the snapshots)", fontsize=9)
     _save(fig, path, title)
 
 
 def plot_oscillations(behaviours: Sequence[Oscillations], path: str | Path, title: str = "") -> None:
     """Figure 15: per behaviour (rows), (1) the joint angles and (2) the second signal (fin
     angles; or muscle tensions) against time, and (3) the outputs of CPGs 2..n against CPG 1."""
-    fig, axes = plt.subplots(len(behaviours), 3, figsize=(15, 3.6 * len(behaviours)), squeeze=False)
+    fig, axes = plt.subplots(len(behaviours), 3, figsize=(15, 4.4 * len(behaviours)), squeeze=False)
     for r, b in enumerate(behaviours):
         t = np.asarray(b.time, dtype=float)
         a1, a2, a3 = axes[r]
@@ -278,9 +293,9 @@ def plot_oscillations(behaviours: Sequence[Oscillations], path: str | Path, titl
             a2.plot(t, np.asarray(b.second)[:, k], lw=0.8, label=name)
         a2.set_ylabel(b.second_label)
         a2.set_title(f"{'AB'[r % 2]}2 {b.second_label}", fontsize=9)
-        for ax in (a1, a2):
+        for ax, names in ((a1, b.joint_names), (a2, b.second_names)):
             ax.set_xlabel("time (s)")
-            ax.legend(fontsize=6, loc="upper right", ncol=2)
+            ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=min(4, len(names)))
         x = np.asarray(b.cpg_x, dtype=float)
         for j in range(1, x.shape[1]):
             a3.plot(x[:, 0], x[:, j], lw=0.6)

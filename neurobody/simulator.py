@@ -207,9 +207,10 @@ class Simulator:
                 )
                 if not bool(finite):
                     self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
-                yc, yd = yc_new, yd_new
                 if self.body is not None:
-                    self.body.advance(self.circuit.input_value(self._command, yc, yd), n * self.dt)
+                    # a body that fails here leaves the last state at t_start, where the records end
+                    self.body.advance(self.circuit.input_value(self._command, yc_new, yd_new), n * self.dt)
+                yc, yd = yc_new, yd_new
                 done += n
                 for name, (mask, t, v) in events.items():
                     step_idx, b_idx = mask.nonzero(as_tuple=True)

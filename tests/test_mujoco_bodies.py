@@ -144,13 +144,16 @@ def test_coordinated_arms_swim_farther_than_synchronous_flapping():
     assert coordinated > 10 * synchronous
 
 
-def test_swimmer_ib_is_the_fin_angle_with_opposite_signs():
-    body = swimmer_body(batch=1)
+@pytest.mark.parametrize("sign", [-1.0, 1.0])
+def test_swimmer_ib_is_the_fin_angle_with_opposite_signs(sign):
+    body = swimmer_body(batch=1, fin_ib_sign=sign)
     drive(body, swim_commands(np.array([[0.0, 1.0, 2.0]])), 0.5)
     ib = body.observe()["ib"][0].numpy()
     fins = body.joint_positions([f"fin_{i}" for i in range(3)])[0]
-    np.testing.assert_array_equal(ib, np.stack([-fins, fins], axis=-1).reshape(-1))
+    # the flexor (muscle 2i) gets -sign * angle, the extensor +sign * angle
+    np.testing.assert_array_equal(ib, np.stack([-sign * fins, sign * fins], axis=-1).reshape(-1))
     assert np.abs(fins).min() > 0
+    assert swimmer_body().muscle_map.pairs[0].ib_joint_sign == -1.0  # the default: the flexor gets +angle
 
 
 # ---------------------------------------------------------------------------- the quadruped (section 4.6)
@@ -199,6 +202,34 @@ def test_reset_restores_the_initial_state():
     assert body.time == 0
     for key, value in body.observe().items():
         torch.testing.assert_close(value, first[key], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("backend", ["batch", "loop"])
+def test_state_round_trip_continues_exactly(backend):
+    """get_state/set_state carry everything a simulation's future depends on (replays of long runs)."""
+    body = quadruped_body(batch=2, body_kwargs={"backend": backend})
+    drive(body, lambda t: np.stack([trot_commands(t), trot_commands(t, reverse=True)]), 0.3)
+    state, before, t0 = body.get_state(), body.observe(), body.time
+    later = drive(body, lambda t: np.stack([trot_commands(t)] * 2), 0.3)[-1]
+    body.set_state(state)
+    assert body.time == pytest.approx(t0)
+    for key, value in body.observe().items():
+        torch.testing.assert_close(value, before[key], rtol=0, atol=0)
+    again = drive(body, lambda t: np.stack([trot_commands(t)] * 2), 0.3)[-1]
+    for key in BODY_OUTPUTS:
+        torch.testing.assert_close(again[key], later[key], rtol=0, atol=0)
+    with pytest.raises(ValueError, match="expected"):
+        body.set_state(state[:1])
+
+
+def test_site_positions_are_the_world_positions():
+    body = quadruped_body(batch=2)
+    drive(body, lambda t: np.stack([trot_commands(t)] * 2), 0.2)
+    feet = body.site_positions([f"foot_{leg}" for leg in LEGS])
+    assert feet.shape == (2, 4, 3)
+    data = body._sim.data(1)
+    np.testing.assert_allclose(feet[1, 2], data.site("foot_back_left").xpos, rtol=0, atol=1e-12)
+    assert ((abs(feet[:, :, 2]) < 0.005).sum(axis=1) >= 2).all()  # mid-trot, two soles on the floor
 
 
 # ---------------------------------------------------------------------------- errors
@@ -291,4 +322,10 @@ def test_render_frame_is_not_blank(tmp_path):
         assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
         assert frame.std() > 0
         path = write_video(tmp_path / "swim.mp4", [frame, body.render(index=0, width=160, height=120)], fps=10)
+        # a trail of fin-tip positions (Figure 13) changes the picture; without effects it renders faster
+        tips = body.site_positions([f"fin_tip_{i}" for i in range(3)])[1]
+        trail = tips[:1] + np.linspace(0, 0.1, 20)[:, None] * np.array([1.0, 0.0, 0.0])
+        plain = body.render(index=1, width=160, height=120, camera="top", effects=False)
+        traced = body.render(index=1, width=160, height=120, camera="top", trails=[trail], effects=False)
+        assert (plain != traced).any(axis=-1).sum() > 20
     assert path.stat().st_size > 0

@@ -61,11 +61,6 @@ class LimbVisit:
     start_index: int
     stop_index: int
 
-    @property
-    def end(self) -> float:
-        """``start + duration`` (s)."""
-        return self.start + self.duration
-
 
 @dataclass(frozen=True)
 class PathMetrics:

@@ -1,0 +1,162 @@
+"""The closed loop against raw physics: the paper's full architecture (Figure 1, with the speed
+performance of eqs 24-25 and reflex learning on) co-simulated with the three-fin swimmer (section
+4.5.1) and the quadruped (section 4.6), batch 1 and batch 32, against raw MuJoCo stepping of the
+same model and batch measured in the same run.
+
+Both count physics steps per second over all batch elements. Raw stepping is what the body does
+without the neural circuit: :class:`mujoco.batch.Batch` stepping the model (its muscles included)
+one control step at a time with constant controls, positions and velocities computed after each
+call, as :meth:`MujocoBody.advance` does. The closed loop is :class:`~neurobody.simulator.Simulator`
+with a control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration recipes' records
+(``recipes/robot_explore.py``). The two alternate in short rounds, so that a shared machine's
+changing load hits both alike; the ratio is the median over rounds. Goal: closed loop >= 0.5 of
+raw physics at batch 32.
+
+    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--profile]
+
+``--compile`` also runs the closed loop with ``Simulator(compile=True)`` (torch.compile of the
+neural chunk) and reports the compile time (the first simulated second). ``--profile`` prints
+where the eager closed loop's time goes at batch 32 (cProfile). Torch runs with one intra-op
+thread: its OpenMP workers otherwise spin against MuJoCo's batch threads (the closed loop ran 4x
+slower with two torch threads on the 2-core machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import math
+import os
+import pstats
+import statistics
+import time
+from pathlib import Path
+
+import mujoco
+import torch
+from mujoco.batch import Batch
+
+from bodies.quadruped import quadruped_body
+from bodies.swimmer import swimmer_body
+from neurobody.architectures import PaperConfig, paper_circuit
+from neurobody.blocks.constants import PERIOD
+from neurobody.body import HeldBody
+from neurobody.simulator import Simulator
+
+TAU, DT, CONTROL_STEPS = 0.2, 0.01, 2
+RECORD = ["performance.E", "controller.mu", "controller.E_d", "phase.phi", "body.com_pos"]
+
+
+class RawStepping:
+    """``batch`` copies of ``model`` stepped a control step at a time, as a MujocoBody steps them."""
+
+    def __init__(self, model: mujoco.MjModel, batch: int, nstep: int):
+        self.sims = Batch(model, nsim=batch, nthread=min(os.cpu_count() or 1, batch))
+        self.sims.bind("ctrl")[:] = 0.5
+        self.batch, self.nstep = batch, nstep
+
+    def rate(self, seconds: float) -> float:
+        """Physics steps per second over about ``seconds``."""
+        n, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            self.sims.step(nstep=self.nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
+            n += self.nstep * self.batch
+        return n / (time.perf_counter() - start)
+
+
+class ClosedLoop:
+    """The full architecture around ``make(batch)``, run on from where it stopped."""
+
+    def __init__(self, make, batch: int, compile: bool = False):
+        body = make(batch=batch)
+        learning = torch.ones(batch, dtype=torch.float64)
+        config = PaperConfig(performance="speed", tau=TAU, period=PERIOD * TAU, speed_scale=10.0, learning=learning)
+        gen = torch.Generator().manual_seed(0)
+        phases = (2 * torch.rand(batch, body.n_muscles, generator=gen, dtype=torch.float64) - 1) * math.pi
+        circuit = paper_circuit(HeldBody.like(body), config, initial_phase=phases)
+        self.sim = Simulator(
+            circuit,
+            DT,
+            record=RECORD,
+            every=10,
+            control_steps=CONTROL_STEPS,
+            body=body,
+            progress=False,
+            compile=compile,
+        )
+        self.body = body
+        start = time.perf_counter()
+        self.run = self.sim.run(circuit.initial_state(batch), 1.0)
+        self.first_second = time.perf_counter() - start  # with compile=True: mostly compiling
+
+    def rate(self, seconds: float) -> float:
+        """Physics steps per second over about ``seconds`` (whole 0.2 s pieces of simulated time)."""
+        n, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            self.run = self.sim.run(self.run.state, 0.2, t0=self.run.t)
+            n += round(0.2 / self.body.physics_dt) * self.body.batch_size
+        return n / (time.perf_counter() - start)
+
+
+def compare(raw: RawStepping, loop: ClosedLoop, rounds: int, seconds: float) -> dict:
+    """Alternate ``rounds`` of raw and closed-loop timing; the best rates and the median ratio."""
+    pairs = [(raw.rate(seconds), loop.rate(seconds)) for _ in range(rounds)]
+    return {
+        "raw": max(r for r, _ in pairs),
+        "loop": max(c for _, c in pairs),
+        "ratio": statistics.median(c / r for r, c in pairs),
+    }
+
+
+def profile(loop: ClosedLoop, duration: float) -> str:
+    """Where a closed-loop run's time goes: the body's physics, the neural steps, the rest."""
+    prof = cProfile.Profile()
+    prof.enable()
+    loop.run = loop.sim.run(loop.run.state, duration, t0=loop.run.t)
+    prof.disable()
+    out = io.StringIO()
+    stats = pstats.Stats(prof, stream=out).sort_stats("tottime")
+    stats.print_stats(10)
+    cumulative = {(Path(k[0]).name, k[2]): v[3] for k, v in stats.stats.items()}
+    physics = cumulative[("mujoco_body.py", "advance")]
+    neural = cumulative[("simulator.py", "advance")]
+    total = stats.total_tt
+    return (
+        f"  {duration:g} s simulated in {total:.2f} s: physics (MujocoBody.advance) {physics:.2f} s, neural"
+        f" (Simulator.advance) {neural:.2f} s, the rest of the loop {total - physics - neural:.2f} s\n" + out.getvalue()
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5, help="alternating rounds per measurement")
+    parser.add_argument("--seconds", type=float, default=1.0, help="wall-clock seconds per round and side")
+    parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd closed loop")
+    parser.add_argument("--profile", action="store_true", help="cProfile the eager closed loop at batch 32")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    print(f"torch {torch.__version__}, mujoco {mujoco.__version__}, 1 torch thread, {os.cpu_count()} CPUs")
+    for name, make in (("swimmer", swimmer_body), ("quadruped", quadruped_body)):
+        for batch in (1, 32):
+            loop = ClosedLoop(make, batch)
+            raw = RawStepping(loop.body.model, batch, round(CONTROL_STEPS * DT / loop.body.physics_dt))
+            eager = compare(raw, loop, args.rounds, args.seconds)
+            line = (
+                f"{name:9s} B={batch:2d}  raw {eager['raw'] / 1e3:6.1f} k steps/s  closed loop (eager)"
+                f" {eager['loop'] / 1e3:6.1f} k steps/s  ratio {eager['ratio']:.2f}"
+            )
+            if args.compile:
+                compiled = ClosedLoop(make, batch, compile=True)
+                fast = compare(raw, compiled, args.rounds, args.seconds)
+                line += (
+                    f"  | compiled {fast['loop'] / 1e3:6.1f} k steps/s ratio {fast['ratio']:.2f}"
+                    f" (first second {compiled.first_second:.0f} s)"
+                )
+            print(line, flush=True)
+            if args.profile and batch == 32:
+                print(profile(loop, 2.0), flush=True)
+
+
+if __name__ == "__main__":
+    main()

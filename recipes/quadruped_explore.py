@@ -1,0 +1,69 @@
+"""Exploration of the simple quadruped with and without reflex learning (Shim & Husbands 2015,
+section 4.6, Figure 16).
+
+The quadruped (:mod:`bodies.quadruped`): a spherical torso, four legs, a horizontal and a
+vertical hip joint per leg, each driven by an antagonistic muscle pair (16 CPG-muscle units), on
+a flat floor; its Ib signal is the muscle tension. Limb phases (Figure 11's analysis) are those of
+each leg's horizontal-hip flexor CPG (CPGs 1, 3, 5 and 7: front left, front right, back left,
+back right), so there are three limb phase differences.
+
+Time scale: tau = 0.2 s (T = 1.62 s), as for the swimmer, so that the two robots share one
+neural parameter set as in the paper (section 4.6: "Parameter values were the same as in the
+swimming robot example"). The authors' later walker code used tau = 0.4; here the hand-set trot
+covers about 0.18 m per stride at tau = 0.2 against 0.12 m at 0.4, and the exploration needs
+half the simulated time. Every other neural parameter is the mass-spring's.
+
+E scale: the hand-set gait is a trot (diagonal legs in phase, each leg's lift a quarter period
+ahead of its forward swing, as the trot of ``tests/test_mujoco_bodies.py``); speed_scale = 1 /
+its speed, so it scores E = 1 (about 0.11 m/s at tau = 0.2).
+
+    python recipes/quadruped_explore.py --out runs/quad_small          # small default, a few minutes
+    python recipes/quadruped_explore.py --out runs/quad_full --seeds 32 --duration 2000
+
+Outputs: see :mod:`robot_explore` (time courses, Figures 11, 12, 15 and 16, an MP4, summary.json).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from robot_explore import Robot, pair_phases
+from robot_explore import main as explore
+
+from bodies.quadruped import LEGS, quadruped_body
+
+
+def trot_phases() -> tuple[float, ...]:
+    """The hand-set trot's CPG phases: diagonal pairs (front left with back right) in phase, the
+    other pair in antiphase; a leg's horizontal hip swings it forward (the flexor or, on the left
+    side, where the joint's sign is reversed, the extensor) a quarter period after its lift."""
+    swing, lift = [], []
+    for leg, azimuth in LEGS.items():
+        phase = 0.0 if leg in ("front_left", "back_right") else math.pi
+        swing.append(phase + (0.0 if math.sin(azimuth) < 0 else math.pi))
+        lift.append(phase + math.pi / 2)
+    return pair_phases(swing + lift)
+
+
+QUADRUPED = Robot(
+    name="quadruped",
+    make_body=lambda batch: quadruped_body(batch=batch),
+    limb_names=tuple(leg.replace("_", " ") for leg in LEGS),
+    limb_muscles=(0, 2, 4, 6),
+    gait_phases=trot_phases(),
+    gait="trot: diagonal legs in phase, each lift a quarter period ahead of the forward swing",
+    sites=tuple(f"foot_{leg}" for leg in LEGS),
+    second_joints=(),
+    camera="side",
+    tau=0.2,
+    snapshot_figure="fig16_best_snapshots.png",
+)
+
+
+def main(argv: Sequence[str] | None = None) -> dict:
+    return explore(QUADRUPED, argv, __doc__)
+
+
+if __name__ == "__main__":
+    main()

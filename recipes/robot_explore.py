@@ -1,0 +1,553 @@
+"""Exploration with and without reflex learning on a MuJoCo robot (Shim & Husbands 2015, sections
+4.5-4.6, Figures 11-16): the code shared by ``swimmer_explore.py`` and ``quadruped_explore.py``.
+
+One batch of systems, the first half with reflex learning off (the basic system), the second
+half with it on, each from its own seed (random initial CPG phases), runs the paper's
+architecture (Figure 1) around the robot with the performance of eqs (24)-(25), the magnitude of
+the low-passed centre-of-mass velocity. Every neural parameter is the mass-spring's
+(:class:`~neurobody.architectures.PaperConfig`'s defaults) except the time scale: the CPG time
+constant ``tau`` is the robot's (the paper's tau = 1 gives T = 8.1 s, slow for these robots) and
+the T-based constants follow it (``period = 8.1128 tau``: tau_h = tau_E = 5T, tau_d = 25T,
+tau_mu = tau_eta = T).
+
+Performance scale: E = speed_scale * ||v_bar||, with ``speed_scale = 1 / v_gait``, the speed of
+the robot's hand-set gait (its CPGs held at a chosen phase pattern, hold_pattern = True, mu = 0,
+no learning, section 4.4's fixation) measured at the start of every run; a behaviour as good as
+the hand-set gait scores E = 1, as the paper's high performers score near 1 (E = 0.81 for
+Figure 13).
+
+The exploration runs in segments of ``--checkpoint`` seconds; after each segment the neural state
+and the physics state (:meth:`~bodies.mujoco_body.MujocoBody.get_state`) are kept, so that the
+best and a medium behaviour can be replayed exactly afterwards: the batch is put back at the last
+checkpoint before the stretch and run again with dense records, the chosen system's fin-tip or
+foot positions traced and its frames rendered (the replay's E equals the exploration's at every
+common sample: ``replay_max_abs_E_difference`` in ``summary.json``).
+
+Outputs (in ``--out``, which must be new): ``time_courses.png`` (E, E_d and mu of every system),
+``fig11_limb_phases.png`` (limb phase differences at each stabilisation coloured by performance,
+visit count and duration per performance bin, basic against learning), ``fig12_visits.png``
+(the highest performance of each visit over time; the visited phases superposed),
+``fig13_best_snapshots.png`` (the best behaviour's snapshots with trails and its top view; Figure
+16 for the quadruped), ``fig15_oscillations.png`` (joint angles, fin angles or muscle tensions
+and CPG outputs of a high and a medium performer), ``best_behaviour.mp4``, ``summary.json``
+and ``exploration/records`` (the exploration's samples as a memory-mapped TensorDict).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; before mujoco is first imported
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
+from torch import Tensor  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
+
+from bodies.mujoco_body import MujocoBody, write_video  # noqa: E402
+from neurobody.analysis.locomotion import LimbVisit, limb_phases, limb_visits, path_metrics  # noqa: E402
+from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
+from neurobody.blocks.constants import PERIOD  # noqa: E402
+from neurobody.body import ExternalBody, HeldBody  # noqa: E402
+from neurobody.plotting_locomotion import (  # noqa: E402
+    ExplorationGroup,
+    Oscillations,
+    plot_limb_phase_exploration,
+    plot_oscillations,
+    plot_snapshots,
+    plot_time_courses,
+    plot_visit_performance,
+)
+from neurobody.simulator import Simulator  # noqa: E402
+
+__all__ = ["Robot", "pair_phases", "robot_config", "calibrate", "main"]
+
+#: What the exploration records (every ``--every`` neural steps) and what a replay records (every
+#: control step).
+EXPLORATION_KEYS = ("performance.E", "controller.mu", "controller.E_d", "phase.phi", "body.com_pos")
+REPLAY_KEYS = ("performance.E", "controller.mu", "cpg.x", "body.ib", "body.com_pos")
+#: The hand-set gait's calibration run, in CPG periods, and the transient it leaves out.
+CALIBRATION_PERIODS, CALIBRATION_TRANSIENT = 12, 4
+#: Trails drawn on a frame cover this many CPG periods.
+TRAIL_PERIODS = 1.5
+TRAIL_COLOURS = ((0.9, 0.1, 0.1, 1), (0.1, 0.6, 0.1, 1), (0.1, 0.2, 0.9, 1), (0.8, 0.5, 0.0, 1))
+
+
+@dataclass(frozen=True)
+class Robot:
+    """What a recipe needs to know about its robot.
+
+    Attributes:
+        name: e.g. ``"swimmer"``.
+        make_body: ``make_body(batch)`` -> a :class:`~bodies.mujoco_body.MujocoBody`.
+        limb_names: the limbs, in order (Figure 11's limbs 1, 2, 3, ...).
+        limb_muscles: each limb's first muscle; its CPG gives the limb's phase.
+        gait_phases: the hand-set gait's CPG phases, one per muscle (rad).
+        gait: a description of the hand-set gait.
+        sites: the sites whose trails Figures 13 and 16 draw (fin tips, feet).
+        second_joints: the passive joints of Figure 15's second panel (the fins); empty: that
+            panel shows the muscle tensions (the body's Ib signal, Figure 16).
+        camera: the camera the frames are rendered from.
+        tau: the default CPG time constant (s).
+        snapshot_figure: the file name of the snapshot figure.
+    """
+
+    name: str
+    make_body: Callable[[int], MujocoBody]
+    limb_names: tuple[str, ...]
+    limb_muscles: tuple[int, ...]
+    gait_phases: tuple[float, ...]
+    gait: str
+    sites: tuple[str, ...]
+    second_joints: tuple[str, ...]
+    camera: str
+    tau: float
+    snapshot_figure: str
+
+
+@dataclass
+class _Checkpoint:
+    step: int
+    state: TensorDict
+    physics: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Frames:
+    """What to render: frames ``width`` x ``height`` every ``every`` control steps from ``start``
+    (s) on, each with the last ``trail`` control steps of site positions drawn."""
+
+    width: int
+    height: int
+    every: int
+    trail: int
+    start: float = 0.0
+
+
+@dataclass(frozen=True)
+class _Behaviour:
+    """A moment of one system to replay: its highest performance in a visit (or overall)."""
+
+    system: int
+    time: float
+    e: float
+    visit: LimbVisit | None
+
+
+def pair_phases(pair_phase: Sequence[float]) -> tuple[float, ...]:
+    """CPG phases of antagonistic pairs: each pair's flexor at ``pair_phase[i]``, its extensor in
+    antiphase (muscles ``2i`` and ``2i + 1`` of :class:`~bodies.mujoco_body.MuscleMap`)."""
+    return tuple(float(p + k * math.pi) for p in pair_phase for k in (0, 1))
+
+
+def robot_config(tau: float, **changes) -> PaperConfig:
+    """The mass-spring's neural parameters on the robot's time scale, with the speed performance
+    of eqs (24)-(25): ``PaperConfig(performance="speed", tau=tau, period=8.1128 tau, ...)``."""
+    return PaperConfig(performance="speed", tau=tau, period=PERIOD * tau, **changes)
+
+
+def calibrate(robot: Robot, tau: float, control_steps: int) -> dict:
+    """The hand-set gait's speed (m/s) and straightness: :attr:`Robot.gait_phases` held
+    (section 4.4's fixation: the CPGs' sensory input cut, mu = 0, no learning) for
+    :data:`CALIBRATION_PERIODS` periods, measured after :data:`CALIBRATION_TRANSIENT`."""
+    body = robot.make_body(1)
+    config = robot_config(tau, fixed_mu=0.0, learning=0.0, hold_pattern=True)
+    phases = torch.tensor([robot.gait_phases], dtype=torch.float64)
+    circuit = paper_circuit(HeldBody.like(body), config, initial_phase=phases)
+    sim = Simulator(
+        circuit, config.dt, record=["body.com_pos"], every=control_steps, control_steps=control_steps, body=body
+    )
+    period = config.period
+    run = sim.run(circuit.initial_state(1), CALIBRATION_PERIODS * period, progress=False)
+    t = run.records["time"][0].numpy()
+    keep = t >= CALIBRATION_TRANSIENT * period
+    metrics = path_metrics(t[keep], run.records["body", "com_pos"][0, keep, :2].numpy(), period)
+    return {"gait": robot.gait, "speed_m_per_s": metrics.speed, "straightness": metrics.straightness}
+
+
+class _Tracer(ExternalBody):
+    """A body that delegates to a :class:`MujocoBody` and, after every control step, keeps one
+    element's site positions and joint angles and (as ``render`` says) renders its frames with
+    the recent site trails (Figures 13 and 16)."""
+
+    def __init__(self, body: MujocoBody, index: int, robot: Robot, joints: Sequence[str], render: _Frames | None):
+        self.body, self.index, self.robot, self.joints = body, index, robot, list(joints)
+        self.n_muscles, self.com_dim, self.batch_size = body.n_muscles, body.com_dim, body.batch_size
+        self.physics_dt = body.physics_dt
+        self.render = render
+        self.render_error: str | None = None
+        self.times: list[float] = []
+        self.site_log: list[np.ndarray] = []
+        self.joint_log: list[np.ndarray] = []
+        self.frames: list[np.ndarray] = []
+        self.frame_times: list[float] = []
+        self._log()
+
+    def _log(self) -> None:
+        self.times.append(self.body.time)
+        self.site_log.append(self.body.site_positions(self.robot.sites)[self.index])
+        self.joint_log.append(self.body.joint_positions(self.joints)[self.index])
+
+    def reset(self) -> None:
+        raise RuntimeError("a replay continues from a checkpoint; it is never reset")
+
+    def observe(self) -> dict[str, Tensor]:
+        return self.body.observe()
+
+    def advance(self, command: Tensor, duration: float) -> None:
+        self.body.advance(command, duration)
+        self._log()
+        r = self.render
+        if r is None or self.render_error or self.times[-1] < r.start - 1e-9 or (len(self.times) - 1) % r.every:
+            return
+        recent = np.array(self.site_log[-r.trail :])
+        try:
+            frame = self.body.render(
+                self.index,
+                r.width,
+                r.height,
+                self.robot.camera,
+                trails=[recent[:, s] for s in range(recent.shape[1])],
+                trail_colours=[TRAIL_COLOURS[s % len(TRAIL_COLOURS)] for s in range(recent.shape[1])],
+                effects=False,
+            )
+        except RuntimeError as err:  # no GL backend: keep the traces, skip the frames
+            self.render_error = str(err)
+            return
+        self.frames.append(frame)
+        self.frame_times.append(self.times[-1])
+
+
+def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_explore"), help="output folder (new)")
+    p.add_argument("--seeds", type=int, default=8, help="systems in the batch: half basic, half learning")
+    p.add_argument("--duration", type=float, default=150.0, help="simulated seconds of exploration")
+    p.add_argument("--seed", type=int, default=0, help="the first system's seed (system b uses seed + b)")
+    p.add_argument("--tau", type=float, default=robot.tau, help="CPG time constant (s); period = 8.1128 tau")
+    p.add_argument("--control-steps", type=int, default=2, help="neural steps of 0.01 s per control step")
+    p.add_argument("--every", type=int, default=10, help="record the exploration every this many neural steps")
+    p.add_argument("--checkpoint", type=float, default=5.0, help="seconds between the replay checkpoints")
+    p.add_argument("--speed-scale", type=float, default=None, help="E per m/s (default: 1 / hand-set gait speed)")
+    p.add_argument("--window", type=float, default=8.0, help="seconds of each replayed behaviour")
+    p.add_argument("--snapshots", type=int, default=5, help="snapshots in the snapshot figure")
+    p.add_argument("--video-size", type=str, default="512x384", help="frame size WxH (multiples of 16)")
+    p.add_argument("--frame-every", type=int, default=2, help="render every this many control steps")
+    p.add_argument("--no-video", action="store_true", help="skip rendering (frames and MP4)")
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the neural steps (closed loop about 1.7x faster at batch 32; 0.5-1 min to compile)",
+    )
+    args = p.parse_args(argv)
+    if args.seeds < 2 or args.seeds % 2:
+        p.error("--seeds must be an even number >= 2 (half basic, half learning)")
+    if args.every % args.control_steps:
+        p.error("--every must be a multiple of --control-steps")
+    return args
+
+
+def _explore(robot: Robot, args, config: PaperConfig) -> tuple[dict, TensorDict, list]:
+    """Run the exploration in checkpointed segments; return the context, records and checkpoints."""
+    batch, n = args.seeds, len(robot.gait_phases)
+    phases = torch.stack(
+        [
+            math.pi
+            * (2 * torch.rand(n, generator=torch.Generator().manual_seed(args.seed + b), dtype=torch.float64) - 1)
+            for b in range(batch)
+        ]
+    )
+    body = robot.make_body(batch)
+    circuit = paper_circuit(HeldBody.like(body), config, initial_phase=phases)
+    dt, every = config.dt, args.every
+    segment = max(every, round(args.checkpoint / dt) // every * every)
+    total = round(args.duration / dt) // every * every
+    sim = Simulator(
+        circuit,
+        dt,
+        record=EXPLORATION_KEYS,
+        every=every,
+        control_steps=args.control_steps,
+        body=body,
+        progress=False,
+        compile=args.compile,
+    )
+    state = circuit.initial_state(batch)
+    checkpoints = [_Checkpoint(0, state.clone(), body.get_state())]
+    pieces, done = [], 0
+    start = time.perf_counter()
+    with tqdm(total=round(total * dt, 6), unit="sim s", desc=f"{robot.name} exploration, {batch} systems") as bar:
+        while done < total:
+            n = min(segment, total - done)
+            run = sim.run(state, n * dt, t0=done * dt, progress=False)
+            pieces.append(run.records if not pieces else run.records[:, 1:])
+            state, done = run.state, done + n
+            checkpoints.append(_Checkpoint(done, state.clone(), body.get_state()))
+            bar.update(round(n * dt, 6))
+    wall = time.perf_counter() - start
+    records = torch.cat(pieces, dim=1)
+    context = {"body": body, "circuit": circuit, "wall_s": wall, "scheme": run.meta["scheme"]}
+    return context, records, checkpoints
+
+
+def _visits(robot: Robot, records: TensorDict, period: float) -> list[list[LimbVisit]]:
+    """Each system's visits of at least one CPG period (a shorter one has not held a pattern)."""
+    limbs = limb_phases(records["phase", "phi"], robot.limb_muscles)
+    out = []
+    for b in range(records.batch_size[0]):
+        found = limb_visits(
+            records["time"][b], records["controller", "mu"][b], records["performance", "E"][b], limbs[b], system=b
+        )
+        out.append([v for v in found if v.duration >= period])
+    return out
+
+
+def _choose(visits: list[list[LimbVisit]], records: TensorDict) -> tuple[_Behaviour, _Behaviour]:
+    """The best behaviour (the highest E of any visit) and a medium one (a visit whose highest E
+    is nearest half of that, from another system where there is one); without visits, the
+    highest E of each system's record instead."""
+    flat = [v for vs in visits for v in vs]
+    if flat:
+        candidates = [_Behaviour(v.system, v.time_at_max, v.max_e, v) for v in flat]
+    else:
+        e = records["performance", "E"][..., 0]
+        k = e.argmax(dim=1)
+        candidates = [
+            _Behaviour(b, float(records["time"][b, k[b]]), float(e[b, k[b]]), None) for b in range(e.shape[0])
+        ]
+    best = max(candidates, key=lambda c: c.e)
+    others = [c for c in candidates if c.system != best.system] or [c for c in candidates if c is not best] or [best]
+    medium = min(others, key=lambda c: abs(c.e - best.e / 2))
+    return best, medium
+
+
+def _replay(
+    robot: Robot,
+    args,
+    config: PaperConfig,
+    context: dict,
+    records: TensorDict,
+    checkpoints: list,
+    behaviour: _Behaviour,
+    render: _Frames | None,
+) -> dict:
+    """Run the batch again from the last checkpoint before ``behaviour``'s window, with every
+    control step recorded and the chosen system traced (and rendered)."""
+    dt, cs = config.dt, args.control_steps
+    end = round(behaviour.time / dt)
+    first = max(0, end - round(args.window / dt)) // cs * cs
+    ckpt = max((c for c in checkpoints if c.step <= first), key=lambda c: c.step)
+    body: MujocoBody = context["body"]
+    body.set_state(ckpt.physics)
+    joints = [p.joint for p in body.muscle_map]
+    if render is not None:
+        render = replace(render, start=first * dt)
+    tracer = _Tracer(body, behaviour.system, robot, joints + list(robot.second_joints), render)
+    sim = Simulator(
+        context["circuit"], dt, record=REPLAY_KEYS, every=cs, control_steps=cs, body=tracer, compile=args.compile
+    )
+    run = sim.run(ckpt.state, (end - ckpt.step) * dt, t0=ckpt.step * dt)
+    # the replay must retrace the exploration: compare E at the exploration's samples
+    stride = args.every // cs
+    main = records["performance", "E"][:, ckpt.step // args.every : end // args.every + 1]
+    again = run.records["performance", "E"][:, ::stride][:, : main.shape[1]]
+    deviation = float((main - again).abs().max())
+    keep = slice((first - ckpt.step) // cs, None)
+    b = behaviour.system
+    return {
+        "time": run.records["time"][b, keep].numpy(),
+        "com": run.records["body", "com_pos"][b, keep].numpy(),
+        "cpg_x": run.records["cpg", "x"][b, keep].numpy(),
+        "ib": run.records["body", "ib"][b, keep].numpy(),
+        "sites": np.array(tracer.site_log)[keep],
+        "joints": np.array(tracer.joint_log)[keep, : len(joints)],
+        "second": np.array(tracer.joint_log)[keep, len(joints) :],
+        "joint_names": joints,
+        "frames": tracer.frames,
+        "frame_times": tracer.frame_times,
+        "render_error": tracer.render_error,
+        "deviation": deviation,
+    }
+
+
+def _oscillations(robot: Robot, body: MujocoBody, label: str, replay: dict, period: float) -> Oscillations:
+    """Figure 15's signals over the last three periods of a replay."""
+    t = replay["time"]
+    keep = t >= t[-1] - 3 * period
+    if robot.second_joints:
+        second, names, what = replay["second"], list(robot.second_joints), "passive fin angle (rad)"
+    else:
+        second, names, what = replay["ib"], list(body.muscle_names), "muscle tension S^Ib (eq 4)"
+    return Oscillations(
+        label=label,
+        time=t[keep],
+        joints=replay["joints"][keep],
+        joint_names=replay["joint_names"],
+        second=second[keep],
+        second_names=names,
+        second_label=what,
+        cpg_x=replay["cpg_x"][keep],
+    )
+
+
+def _group(label: str, members: Sequence[int], visits, records: TensorDict, robot: Robot) -> ExplorationGroup:
+    """Figure 11's data for some systems: their visits, and the limb phases and E of the samples
+    inside those visits (at most about 20000, evenly thinned)."""
+    chosen = [v for b in members for v in visits[b]]
+    limbs = limb_phases(records["phase", "phi"], robot.limb_muscles)
+    e = records["performance", "E"][..., 0]
+    spans = [(v.system, slice(v.start_index, v.stop_index)) for v in chosen]
+    points = torch.cat([limbs[b, s] for b, s in spans]) if spans else torch.zeros(0, limbs.shape[-1])
+    values = torch.cat([e[b, s] for b, s in spans]) if spans else torch.zeros(0)
+    thin = max(1, len(values) // 20000)
+    return ExplorationGroup(label, chosen, points[::thin].numpy(), values[::thin].numpy())
+
+
+def _behaviour_summary(behaviour: _Behaviour, replay: dict, records: TensorDict, period: float, learning) -> dict:
+    window = path_metrics(replay["time"], replay["com"][:, :2], period)
+    out = {
+        "system": behaviour.system,
+        "learning": bool(learning[behaviour.system] > 0),
+        "E": behaviour.e,
+        "time_s": behaviour.time,
+        "in_stable_regime": behaviour.visit is not None,
+        "window_s": [float(replay["time"][0]), float(replay["time"][-1])],
+        "window_path": asdict(window),
+        "replay_max_abs_E_difference": replay["deviation"],
+    }
+    if behaviour.visit is not None:
+        v = behaviour.visit
+        t = records["time"][v.system, v.start_index : v.stop_index].numpy()
+        com = records["body", "com_pos"][v.system, v.start_index : v.stop_index, :2].numpy()
+        visit = {k: getattr(v, k) for k in ("start", "duration", "max_e", "mean_e", "phi_at_max", "open")}
+        out["visit"] = visit | {"path": asdict(path_metrics(t, com, period)) if len(t) > 1 else None}
+    return out
+
+
+def main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
+    """Run the recipe for ``robot`` with command-line arguments ``argv``; return the summary."""
+    args = _parse(robot, argv, doc or __doc__)
+    if args.out.exists() and any(args.out.iterdir()):
+        raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
+    args.out.mkdir(parents=True, exist_ok=True)
+    # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    gait = None if args.speed_scale else calibrate(robot, args.tau, args.control_steps)
+    scale = args.speed_scale or 1.0 / gait["speed_m_per_s"]
+    half = args.seeds // 2
+    learning = torch.tensor([0.0] * half + [1.0] * half, dtype=torch.float64)
+    config = robot_config(args.tau, speed_scale=scale, learning=learning)
+    period = config.period
+    context, records, checkpoints = _explore(robot, args, config)
+    records.memmap(prefix=str(args.out / "exploration" / "records"))
+    visits = _visits(robot, records, period)
+
+    t = records["time"][0].numpy()
+    columns = [("basic", range(half)), ("with reflex learning", range(half, args.seeds))]
+    tag = f"{robot.name}, τ = {args.tau:g} s (T = {period:.2f} s), E = {scale:.3g} · |v̄| (m/s)"
+    plot_time_courses(
+        t,
+        records["performance", "E"].numpy(),
+        records["controller", "E_d"].numpy(),
+        records["controller", "mu"].numpy(),
+        columns,
+        args.out / "time_courses.png",
+        title=tag,
+    )
+    groups = [_group(label, list(members), visits, records, robot) for label, members in columns]
+    plot_limb_phase_exploration(groups, args.out / "fig11_limb_phases.png", title=f"Figure 11: {tag}")
+    plot_visit_performance(groups, float(t[-1]), args.out / "fig12_visits.png", title=f"Figure 12: {tag}")
+
+    best, medium = _choose(visits, records)
+    width, height = (int(v) for v in args.video_size.lower().split("x"))
+    trail = max(1, round(TRAIL_PERIODS * period / (config.dt * args.control_steps)))
+    render = None if args.no_video else _Frames(width, height, args.frame_every, trail)
+    top = _replay(robot, args, config, context, records, checkpoints, best, render)
+    mid = _replay(robot, args, config, context, records, checkpoints, medium, None)
+    body: MujocoBody = context["body"]
+    body.close()
+
+    frames = top["frames"]
+    picks = np.linspace(0, len(frames) - 1, min(args.snapshots, len(frames))).round().astype(int) if frames else []
+    plot_snapshots(
+        [frames[i] for i in picks],
+        [top["frame_times"][i] for i in picks],
+        top["time"],
+        top["com"],
+        top["sites"],
+        list(robot.sites),
+        args.out / robot.snapshot_figure,
+        colours=[TRAIL_COLOURS[s % len(TRAIL_COLOURS)] for s in range(len(robot.sites))],
+        title=f"best behaviour: system {best.system} "
+        f"({'learning' if learning[best.system] > 0 else 'basic'}), E = {best.e:.2f}; {tag}",
+    )
+    video = None
+    if frames:
+        fps = 1.0 / (config.dt * args.control_steps * args.frame_every)
+        video = str(write_video(args.out / "best_behaviour.mp4", frames, fps=fps).name)
+    plot_oscillations(
+        [
+            _oscillations(robot, body, f"high performer (system {best.system}, E = {best.e:.2f})", top, period),
+            _oscillations(robot, body, f"medium performer (system {medium.system}, E = {medium.e:.2f})", mid, period),
+        ],
+        args.out / "fig15_oscillations.png",
+        title=f"Figure 15: {tag}",
+    )
+
+    def best_e(members) -> float | None:
+        values = [v.max_e for b in members for v in visits[b]]
+        return max(values) if values else None
+
+    e_all = records["performance", "E"][..., 0]
+    summary = {
+        "robot": robot.name,
+        "limbs": dict(zip(robot.limb_names, robot.limb_muscles, strict=True)),
+        "simulated_time_s": float(t[-1]),
+        "seeds": {
+            "basic": list(range(args.seed, args.seed + half)),
+            "learning": list(range(args.seed + half, args.seed + args.seeds)),
+        },
+        "best_E_in_a_visit": {"basic": best_e(range(half)), "learning": best_e(range(half, args.seeds))},
+        "best_E_at_any_time": {
+            "basic": float(e_all[:half].max()),
+            "learning": float(e_all[half:].max()),
+        },
+        "visits": {
+            "basic": sum(len(visits[b]) for b in range(half)),
+            "learning": sum(len(visits[b]) for b in range(half, args.seeds)),
+        },
+        "best_behaviour": _behaviour_summary(best, top, records, period, learning),
+        "medium_behaviour": _behaviour_summary(medium, mid, records, period, learning),
+        "speed_scale": scale,
+        "hand_set_gait": gait,
+        "tau": args.tau,
+        "period_T_s": period,
+        "dt": config.dt,
+        "control_step_s": config.dt * args.control_steps,
+        "physics_dt": body.physics_dt,
+        "scheme": context["scheme"],
+        "min_visit_duration_s": period,
+        "video": video,
+        "render_error": top["render_error"],
+        "exploration_wall_s": context["wall_s"],
+        "total_wall_s": time.perf_counter() - started,
+        "config": config.summary(),
+        "argv": list(sys.argv[1:] if argv is None else argv),
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    print(
+        f"{robot.name}: {args.seeds} systems over {t[-1]:g} s; best E in a visit: basic "
+        f"{summary['best_E_in_a_visit']['basic']}, learning {summary['best_E_in_a_visit']['learning']}; "
+        f"best behaviour straightness {summary['best_behaviour']['window_path']['straightness']:.2f}; wrote {args.out}"
+    )
+    return summary
