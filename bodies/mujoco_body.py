@@ -674,6 +674,23 @@ def _add_polyline(scene: mujoco.MjvScene, points: np.ndarray, rgba: Sequence[flo
         scene.ngeom += 1
 
 
+def add_checker_floor(
+    root: mjcf.RootElement,
+    rgb1: Sequence[float],
+    rgb2: Sequence[float],
+    repeat: float,
+    size: float,
+    light_height: float,
+    **floor: object,
+) -> None:
+    """A checkered floor plane of half-size ``size`` and a light overhead (for the eye, and for
+    contacts where ``floor`` sets them); ``floor`` goes to the floor geom (e.g. ``pos``, ``contype``)."""
+    root.asset.add("texture", name="grid", type="2d", builtin="checker", rgb1=rgb1, rgb2=rgb2, width=300, height=300)
+    root.asset.add("material", name="grid", texture="grid", texrepeat=(repeat, repeat), reflectance=0.1)
+    root.worldbody.add("light", pos=(0, 0, light_height), dir=(0, 0, -1), directional=True)
+    root.worldbody.add("geom", name="floor", type="plane", size=(size, size, 0.1), material="grid", **floor)
+
+
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 30.0) -> Path:
     """Write RGB frames (as :meth:`MujocoBody.render` gives) to an MP4 (or GIF) file with imageio."""
     import imageio.v2 as imageio

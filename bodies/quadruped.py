@@ -25,7 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control first imports muj
 
 from dm_control import mjcf  # noqa: E402
 
-from .mujoco_body import MujocoBody, MuscleMap  # noqa: E402
+from .mujoco_body import MujocoBody, MuscleMap, add_checker_floor  # noqa: E402
 
 __all__ = ["LEGS", "simple_quadruped", "quadruped_muscles", "quadruped_body"]
 
@@ -73,19 +73,7 @@ def simple_quadruped(
     # the body's parts collide with the floor only (contype 0 against the floor's conaffinity 1)
     root.default.geom.contype = 0
     root.default.geom.conaffinity = 1
-    root.asset.add(
-        "texture",
-        name="grid",
-        type="2d",
-        builtin="checker",
-        rgb1=(0.2, 0.3, 0.4),
-        rgb2=(0.1, 0.2, 0.3),
-        width=300,
-        height=300,
-    )
-    root.asset.add("material", name="grid", texture="grid", texrepeat=(20, 20), reflectance=0.1)
-    root.worldbody.add("light", pos=(0, 0, 4), dir=(0, 0, -1), directional=True)
-    root.worldbody.add("geom", name="floor", type="plane", size=(20, 20, 0.1), material="grid", contype=1)
+    add_checker_floor(root, (0.2, 0.3, 0.4), (0.1, 0.2, 0.3), repeat=20, size=20, light_height=4, contype=1)
 
     height = leg_drop + foot_radius
     torso = root.worldbody.add("body", name="torso", pos=(0, 0, height))

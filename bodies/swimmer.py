@@ -23,7 +23,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control first imports muj
 
 from dm_control import mjcf  # noqa: E402
 
-from .mujoco_body import MujocoBody, MuscleMap, MuscleSpec  # noqa: E402
+from .mujoco_body import MujocoBody, MuscleMap, MuscleSpec, add_checker_floor  # noqa: E402
 
 __all__ = ["FIN_IB_SIGN", "three_fin_swimmer", "swimmer_muscles", "swimmer_body"]
 
@@ -79,20 +79,8 @@ def three_fin_swimmer(
     root.option.flag.contact = "disable"
     root.default.geom.fluidshape = "ellipsoid"
     root.default.geom.density = part_density
-    root.asset.add(
-        "texture",
-        name="grid",
-        type="2d",
-        builtin="checker",
-        rgb1=(0.1, 0.2, 0.3),
-        rgb2=(0.2, 0.3, 0.4),
-        width=300,
-        height=300,
-    )
-    root.asset.add("material", name="grid", texture="grid", texrepeat=(50, 50), reflectance=0.1)
-    root.worldbody.add("light", pos=(0, 0, 3), dir=(0, 0, -1), directional=True)
     # the sea floor, for the eye only (no contacts, and the fluid acts on moving bodies only)
-    root.worldbody.add("geom", name="floor", type="plane", size=(5, 5, 0.1), pos=(0, 0, -0.2), material="grid")
+    add_checker_floor(root, (0.1, 0.2, 0.3), (0.2, 0.3, 0.4), repeat=50, size=5, light_height=3, pos=(0, 0, -0.2))
 
     torso = root.worldbody.add("body", name="torso")
     torso.add("camera", name="top", mode="trackcom", pos=(0, 0, 0.8), xyaxes=(1, 0, 0, 0, 1, 0))
