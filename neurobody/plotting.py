@@ -80,16 +80,28 @@ def plot_landscape(
 
 
 def plot_poincare_vs_parameter(
-    parameter: np.ndarray, phi: np.ndarray, path: str | Path, label: str = "μ", title: str = ""
+    parameter: np.ndarray,
+    phi: np.ndarray,
+    path: str | Path,
+    label: str = "μ",
+    title: str = "",
+    lyapunov: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> None:
     """Figure 3: the phases of CPG 2 and 3 at CPG 1's zero crossings, in (0, 2π), against a
-    control parameter (one point per crossing after the transient)."""
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    control parameter (one point per crossing after the transient). With ``lyapunov`` =
+    ``(parameter per system, exponent per system)`` a third panel shows the largest Lyapunov
+    exponent (1/s; the paper has none)."""
+    rows = 2 if lyapunov is None else 3
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 3 * rows), sharex=True)
     for ax, j, name in ((axes[0], 0, "φ12"), (axes[1], 1, "φ13")):
         ax.scatter(parameter, np.mod(phi[:, j], 2 * math.pi), s=0.5, c="k", alpha=0.5, linewidths=0)
         ax.set_ylim(0, 2 * math.pi)
         ax.set_ylabel(f"{name} (rad)")
-    axes[1].set_xlabel(label)
+    if lyapunov is not None:
+        axes[2].axhline(0.0, color="0.6", lw=0.8)
+        axes[2].scatter(*lyapunov, s=12, c="tab:red")
+        axes[2].set_ylabel("largest Lyapunov exponent (1/s)")
+    axes[-1].set_xlabel(label)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -1,10 +1,13 @@
 """Run a circuit for a duration: fixed-step integration, discrete updates, events, recording.
 
-The hot path is a *chunk*: many steps advanced by one call of a pure tensor function
-(:meth:`Simulator.advance`), so Python overhead is paid per chunk, not per step, and the chunk can
-be compiled with ``torch.compile`` (``compile=True``). Between chunks the simulator takes the
-samples that are due, collects events, checks that the state is finite, updates the progress bar,
-and every ``checkpoint_seconds`` saves the state and events of a streamed run.
+The hot path is a *chunk*: many steps advanced by one call of a pure tensor function, so Python
+overhead is paid per chunk, not per step, and the chunk can be compiled with ``torch.compile``
+(``compile=True``). Two chunk functions: :meth:`Simulator.advance` unrolls its steps (the compiled
+graph, and the compile time, grow with the chunk), :meth:`Simulator.advance_loop` runs them in a
+``while_loop`` (one step is compiled, and a chunk of any length runs inside one compiled call:
+what long runs of small batches need). Between chunks the simulator takes the samples that are
+due, collects events, checks that the state is finite, updates the progress bar, and every
+``checkpoint_seconds`` saves the state and events of a streamed run.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 from torch import Tensor
+from torch._higher_order_ops.while_loop import while_loop
 from tqdm.auto import tqdm
 
 from .block import Event
@@ -49,7 +53,13 @@ class Simulator:
         chunk: at most this many steps per call of the stepping function; the chunk used is the
             largest divisor of ``every`` not above it, so samples fall on chunk ends.
         compile: compile the chunk with ``torch.compile`` (worth it for long runs; the first
-            call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper.
+            call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper (with
+            ``loop`` it keeps the whole loop in C++).
+        loop: run each chunk as a ``while_loop`` of single steps (:meth:`advance_loop`) instead of
+            unrolling it: compile time no longer grows with ``chunk``, so ``chunk`` can be as
+            large as ``every``. Events are kept in ``event_slots`` slots per system and chunk; a
+            chunk with more events is stepped again unrolled, so none is lost.
+        event_slots: events of one kind a system can have in one looped chunk.
         progress: show a progress bar.
         checkpoint_seconds: how often a streamed run saves its state and events.
         body: an :class:`~neurobody.body.ExternalBody` to co-simulate (explicit scheme): before
@@ -76,11 +86,15 @@ class Simulator:
         body: ExternalBody | None = None,
         body_block: str = "body",
         control_steps: int | None = None,
+        loop: bool = False,
+        event_slots: int = 4,
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be > 0, got {dt}")
         if int(every) < 1 or int(chunk) < 1:
             raise ValueError(f"every and chunk must be >= 1, got every={every}, chunk={chunk}")
+        if int(event_slots) < 1:
+            raise ValueError(f"event_slots must be >= 1, got {event_slots}")
         self.circuit = circuit
         self.dt = float(dt)
         self.method = method
@@ -88,12 +102,16 @@ class Simulator:
         resolved = [circuit.resolve(k) for k in record]
         self.record_keys: list[PortRef] = [r for r, _ in resolved]
         self._shapes = {(r.block, r.port): s for r, s in resolved}
+        self._keys = [(r.block, r.port) for r in self.record_keys]
         self.every = int(every)
         self.chunk = largest_divisor_at_most(self.every, int(chunk))
         self.progress = progress
         self.checkpoint_seconds = float(checkpoint_seconds)
         self.compile = compile
+        self.loop = bool(loop)
+        self.event_slots = int(event_slots)
         self._compiled = None
+        self._event_specs: dict[str, tuple[int, torch.dtype, torch.dtype]] = {}
         self.body = body
         self._command = PortRef(body_block, BODY_INPUT)
         if body is not None:
@@ -139,13 +157,109 @@ class Simulator:
         finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
         return yc, yd, events_out, finite
 
+    def advance_loop(
+        self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor
+    ) -> tuple[Tensor, Tensor, dict[str, tuple[Tensor, Tensor, Tensor, Tensor]], tuple[Tensor, ...], Tensor]:
+        """``n`` (a 0-d int64 tensor) steps from ``t0`` in a ``while_loop``, bitwise equal to
+        :meth:`advance` when not compiled. Events come back per kind as ``(count [B], step [S, B],
+        time [S, B], values [S, B, K])``: the first ``S = event_slots`` events of each system, at
+        the step index (from 0) where they happened, and how many there were (more than ``S``:
+        some are missing, and the caller must step the chunk again with :meth:`advance`). Also
+        returns the recorded keys' values at the end (read in the same call: an eager read costs
+        milliseconds, many steps' worth) and whether the state stayed finite."""
+        batch = yc.shape[-1]
+        slots = torch.arange(self.event_slots, device=yc.device)[:, None]
+        names = list(self._event_specs)
+        buffers = []
+        for name in names:
+            width, vtype, ttype = self._event_specs[name]
+            buffers += [
+                torch.zeros(batch, dtype=torch.int64, device=yc.device),
+                torch.zeros(self.event_slots, batch, dtype=torch.int64, device=yc.device),
+                torch.zeros(self.event_slots, batch, dtype=ttype, device=yc.device),
+                torch.zeros(self.event_slots, batch, width, dtype=vtype, device=yc.device),
+            ]
+
+        # the loop carries flat copies: a carried value must keep its layout exactly, and a
+        # step may return a transposed view, or a size-1 dimension with another stride
+        shapes = [yc.shape, yd.shape] + [b.shape for b in buffers]
+
+        def cond(i, *flat):
+            return i < n
+
+        def body(i, *flat):
+            yc, yd, *buffers = (x.reshape(shape) for x, shape in zip(flat, shapes, strict=True))
+            # t0 + i * dt as in advance (int to double, then one product): the same times, bit for bit
+            yc, yd, events = self.step(yc, yd, t0 + i.to(torch.float64) * self.dt)
+            out = []
+            for k, name in enumerate(names):
+                count, step, time, values = buffers[4 * k : 4 * k + 4]
+                e = events[name]
+                put = e.mask[None, :] & (slots == count[None, :])
+                out += [
+                    count + e.mask.to(torch.int64),
+                    torch.where(put, i, step),
+                    torch.where(put, e.time[None, :], time),
+                    torch.where(put[..., None], e.values[None], values),
+                ]
+            return (i + 1, *(x.contiguous().reshape(-1) for x in (yc, yd, *out)))
+
+        i0 = torch.zeros((), dtype=torch.int64, device=yc.device)
+        carried = (i0, *(x.contiguous().reshape(-1) for x in (yc, yd, *buffers)))
+        if torch.compiler.is_compiling():
+            carried = while_loop(cond, body, carried)
+        else:
+            # eager: the same body in a Python loop (an eager while_loop would trace it with dynamo)
+            while cond(*carried):
+                carried = body(*carried)
+        yc, yd, *buffers = (x.reshape(shape) for x, shape in zip(carried[1:], shapes, strict=True))
+        events_out = {name: tuple(buffers[4 * k : 4 * k + 4]) for k, name in enumerate(names)}
+        samples = tuple(self.circuit.read(self.record_keys, yc, yd).values())
+        finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
+        return yc, yd, events_out, samples, finite
+
     def _advance_fn(self, n: int):
-        if not self.compile or n != self.chunk:
+        if self.loop:
+            if not self.compile:
+                return self.advance_loop
+        elif not self.compile or n != self.chunk:
             return self.advance
         if self._compiled is None:
             options = {"cpp_wrapper": True} if self.compile == "cpp_wrapper" else None
-            self._compiled = torch.compile(self.advance, dynamic=False, options=options)
+            fn = self.advance_loop if self.loop else self.advance
+            self._compiled = torch.compile(fn, dynamic=False, options=options)
         return self._compiled
+
+    def _chunk(self, yc: Tensor, yd: Tensor, t_start: float, n: int) -> tuple:
+        """One chunk of ``n`` steps: the new state, the event rows ``(name, batch, time, values)``
+        in step order (then batch order), the recorded values at the end (``None``: not read)
+        and whether the state stayed finite."""
+        t = torch.tensor(t_start, dtype=torch.float64)
+        if self.loop:
+            yc_new, yd_new, events, samples, finite = self._advance_fn(n)(yc, yd, t, torch.tensor(n, dtype=torch.int64))
+            if all(bool((count <= self.event_slots).all()) for count, *_ in events.values()):
+                read = dict(zip(self._keys, samples, strict=True))
+                return yc_new, yd_new, self._loop_rows(events, yc.shape[-1]), read, finite
+            # more events than slots in this chunk: step it again unrolled, so that none is lost
+        unrolled = self.advance if self.loop else self._advance_fn(n)
+        yc_new, yd_new, events, finite = unrolled(yc, yd, t, n)
+        rows = []
+        for name, (mask, at, values) in events.items():
+            step_idx, b_idx = mask.nonzero(as_tuple=True)
+            if step_idx.numel():
+                rows.append((name, b_idx, at[step_idx, b_idx], values[step_idx, b_idx]))
+        return yc_new, yd_new, rows, None, finite
+
+    @staticmethod
+    def _loop_rows(events: dict, batch: int) -> list[tuple[str, Tensor, Tensor, Tensor]]:
+        rows = []
+        for name, (count, step, at, values) in events.items():
+            slot_idx, b_idx = (torch.arange(step.shape[0])[:, None] < count[None, :]).nonzero(as_tuple=True)
+            if slot_idx.numel():
+                order = torch.argsort(step[slot_idx, b_idx] * batch + b_idx)
+                s, b = slot_idx[order], b_idx[order]
+                rows.append((name, b, at[s, b], values[s, b]))
+        return rows
 
     # -- running ---------------------------------------------------------------------------------
     def run(
@@ -182,6 +296,7 @@ class Simulator:
             "every": self.every,
             "chunk": self.chunk,
             "compile": str(self.compile),
+            "loop": self.loop,
             "t0": t0,
             "duration": duration,
             "dtype": str(yc.dtype),
@@ -202,9 +317,7 @@ class Simulator:
                 t_start = t0 + done * self.dt
                 if self.body is not None:
                     yc, yd = self.circuit.assign(yc, yd, self._command.block, self.body.observe())
-                yc_new, yd_new, events, finite = self._advance_fn(n)(
-                    yc, yd, torch.tensor(t_start, dtype=torch.float64), n
-                )
+                yc_new, yd_new, rows, samples, finite = self._chunk(yc, yd, t_start, n)
                 if not bool(finite):
                     self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
                 if self.body is not None:
@@ -212,13 +325,11 @@ class Simulator:
                     self.body.advance(self.circuit.input_value(self._command, yc_new, yd_new), n * self.dt)
                 yc, yd = yc_new, yd_new
                 done += n
-                for name, (mask, t, v) in events.items():
-                    step_idx, b_idx = mask.nonzero(as_tuple=True)
-                    if step_idx.numel():
-                        recorder.events(name, b_idx, t[step_idx, b_idx], v[step_idx, b_idx])
+                for name, b_idx, t, v in rows:
+                    recorder.events(name, b_idx, t, v)
                 if due:
-                    # read eagerly: samples are rare, and one compiled graph per chunk is enough
-                    recorder.sample(t0 + done * self.dt, self._read(yc, yd))
+                    # the unrolled chunk reads eagerly: one compiled graph per chunk is enough
+                    recorder.sample(t0 + done * self.dt, samples if samples is not None else self._read(yc, yd))
                 bar.update(n)
                 if recorder.path is not None and time.monotonic() - last_save > self.checkpoint_seconds:
                     recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
@@ -246,7 +357,8 @@ class Simulator:
     def _event_widths(self, yc: Tensor, yd: Tensor, t0: float) -> dict[str, int]:
         """The events the circuit emits and their widths, from one probe step."""
         _, _, events = self.step(yc, yd, torch.tensor(t0, dtype=torch.float64))
-        return {name: int(e.values.shape[-1]) for name, e in events.items()}
+        self._event_specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
+        return {name: spec[0] for name, spec in self._event_specs.items()}
 
     def _fail(self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int) -> None:
         where = self.circuit.locate_nonfinite(yc_bad, yd_bad)

@@ -52,7 +52,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from massspring_landscape import stepping  # noqa: E402
+from massspring_landscape import add_stepping_arguments, stepping  # noqa: E402
 
 from bodies.massspring import massspring_circuit  # noqa: E402
 from neurobody.analysis import (  # noqa: E402
@@ -145,11 +145,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     f.add_argument("--fig8-learn", type=float, help="learning time per step in periods")
     f.add_argument("--fig8-steps", type=int, help="learning steps per sequence (paper: 2 for A, 5 for B)")
     s = p.add_argument_group("stepping")
-    s.add_argument("--eager", action="store_true", help="do not compile the stepping (slower; no compile wait)")
-    s.add_argument("--chunk", type=int, default=2, help="steps per compiled call (compile time grows with it)")
-    s.add_argument("--threads", type=int, default=1, help="torch threads (more oversubscribe a busy machine)")
+    add_stepping_arguments(s)
     s.add_argument("--epoch-system", type=int, help="the system of Figure 6 (default: the one with most visits)")
-    s.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     preset = PAPER_SCALE if args.paper_scale else SMALL
     for key, value in preset.items():

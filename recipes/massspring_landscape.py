@@ -3,7 +3,8 @@
 Figure 4: a grid of initial phases (phi_12, phi_13) with small random deviations, every run at
 mu = 0 (z = 0.73) with the homosynaptic unit reflex weights and learning off; the Poincare points
 are the phases of CPG 2 and 3 each time CPG 1 crosses its zero phase. Figure 3: the same
-Poincare points, after a transient, for a sweep of fixed mu.
+Poincare points, after a transient, for a sweep of fixed mu, and (which the paper leaves out) the
+largest Lyapunov exponent of each of those runs from where it ended, renormalised every period.
 
 All runs of a figure are one batch. Writes to ``--out``: ``fig4_landscape.png``,
 ``fig3_poincare_mu.png``, the run folders (TensorDict logs, event logs, final state) and
@@ -29,7 +30,14 @@ import torch
 from torch import Tensor
 
 from bodies.massspring import massspring_circuit
-from neurobody.analysis import Landscape, phase_grid, phase_wander, random_phases, torus_distance
+from neurobody.analysis import (
+    Landscape,
+    lyapunov_of_circuit,
+    phase_grid,
+    phase_wander,
+    random_phases,
+    torus_distance,
+)
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.constants import PERIOD
 from neurobody.blocks.motor import homosynaptic_weights
@@ -53,19 +61,47 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--mu", type=str, default="0,0.2,0.4,0.6,0.8,0.9,0.95,0.97,0.99,1.0", help="Figure 3's mu values")
     p.add_argument("--fig3-runs", type=int, default=4, help="initial conditions per mu value")
     p.add_argument("--fig3-revolutions", type=float, default=80, help="Figure 3 run length in periods")
+    p.add_argument(
+        "--lyapunov-periods",
+        type=float,
+        default=100,
+        help="periods over which the Lyapunov exponent of each Figure 3 run is measured (renormalised every period)",
+    )
     p.add_argument("--every", type=int, default=50, help="sample the logs every this many steps")
-    p.add_argument("--eager", action="store_true", help="do not compile the stepping (slower; no compile wait)")
-    p.add_argument("--chunk", type=int, default=2, help="steps per compiled call (compile time grows with it)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (more oversubscribe a busy machine)")
-    p.add_argument("--no-progress", action="store_true")
+    add_stepping_arguments(p)
     return p.parse_args(argv)
 
 
+#: steps per call: a looped chunk compiles one step whatever its length; an unrolled one compiles
+#: every step of it (minutes at 4 steps)
+LOOP_CHUNK, UNROLLED_CHUNK = 1000, 2
+
+
+def add_stepping_arguments(p) -> None:
+    """``--eager``, ``--unrolled``, ``--chunk``, ``--threads``, ``--no-progress`` (every recipe's)."""
+    p.add_argument("--eager", action="store_true", help="do not compile the stepping (slower; no compile wait)")
+    p.add_argument(
+        "--unrolled",
+        action="store_true",
+        help="compile unrolled chunks instead of one looped step (the engine's first stepper; slower)",
+    )
+    p.add_argument(
+        "--chunk",
+        type=int,
+        help=f"steps per call (default {LOOP_CHUNK}; {UNROLLED_CHUNK} with --unrolled, whose compile grows with it)",
+    )
+    p.add_argument("--threads", type=int, default=1, help="torch threads (more oversubscribe a busy machine)")
+    p.add_argument("--no-progress", action="store_true")
+
+
 def stepping(args) -> dict:
-    """The simulator options of ``--eager``, ``--chunk`` and ``--no-progress``."""
+    """The simulator options of :func:`add_stepping_arguments`: by default a compiled
+    ``while_loop`` of single steps (inductor's C++ wrapper keeps the loop out of Python)."""
+    loop = not args.unrolled
     return {
         "compile": False if args.eager else "cpp_wrapper",
-        "chunk": args.chunk,
+        "loop": loop,
+        "chunk": args.chunk or (LOOP_CHUNK if loop else UNROLLED_CHUNK),
         "progress": not args.no_progress,
     }
 
@@ -147,16 +183,22 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
     mu = mus.repeat_interleave(per)
     phases = random_phases(len(mu), args.seed + 1)
     circuit = massspring_circuit(config.with_(fixed_mu=mu, learning=0.0), initial_phase=phases)
-    sim = Simulator(circuit, dt, every=args.chunk * 10**6, **stepping(args))
+    sim = Simulator(circuit, dt, every=10**9, **stepping(args))
     duration = args.fig3_revolutions * PERIOD
     run = sim.run(circuit.initial_state(len(mu)), duration, out_dir=args.out / "fig3_run")
     ev = run.events["phase.phase"]
     keep = ev.time > duration / 2
+    # the largest Lyapunov exponent of each run, from where the Figure 3 run ended
+    start = time.perf_counter()
+    lam = lyapunov_of_circuit(sim, run.state, args.lyapunov_periods * PERIOD, PERIOD, t0=run.t, seed=args.seed)
+    lyapunov_wall = time.perf_counter() - start
     plot_poincare_vs_parameter(
         mu[ev.batch[keep]].numpy(),
         ev.values[keep].numpy(),
         args.out / "fig3_poincare_mu.png",
-        title=f"Poincaré points after {args.fig3_revolutions / 2:g} periods, {per} runs per μ",
+        title=f"Poincaré points after {args.fig3_revolutions / 2:g} periods, {per} runs per μ;"
+        f" Lyapunov exponents over the next {args.lyapunov_periods:g} periods",
+        lyapunov=(mu.numpy(), lam.numpy()),
     )
     # how much the phases wander at each mu: the phase change per revolution, the torus cells visited
     step, cells = phase_wander(ev.batch, ev.time, ev.values, len(mu), after=duration / 2)
@@ -166,6 +208,9 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
         "revolutions": args.fig3_revolutions,
         "mean_phase_step_rad": {f"{m:g}": float(step[mu == m].nanmean()) for m in mus.tolist()},
         "cells_visited_fraction": {f"{m:g}": float(cells[mu == m].mean()) for m in mus.tolist()},
+        "lyapunov_periods": args.lyapunov_periods,
+        "lyapunov_wall_s": lyapunov_wall,
+        "lyapunov_per_s": {f"{m:g}": lam[mu == m].tolist() for m in mus.tolist()},
     }
 
 
@@ -190,6 +235,10 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"Figure 4: {f4['converged_runs']}/{f4['systems']} runs converged; clusters:")
     for c in f4["clusters"][:6]:
         print(f"  ({c['center'][0]:+.2f}, {c['center'][1]:+.2f})  {c['count']} runs")
+    f3 = summary["figure3"]
+    print("Figure 3: mu, mean phase step per revolution (rad), largest Lyapunov exponents (1/s):")
+    for m, step in f3["mean_phase_step_rad"].items():
+        print(f"  {m:>5}  {step:6.3f}  " + " ".join(f"{v:+.4f}" for v in f3["lyapunov_per_s"][m]))
     print(f"wrote {args.out}/fig4_landscape.png, fig3_poincare_mu.png, summary.json")
     return summary
 

@@ -54,7 +54,7 @@ from pathlib import Path
 import torch
 from massspring_explore import analyse, claim_d, claim_e, explore, pooled_kinds, strict_json
 from massspring_explore import parse_args as explore_args
-from massspring_landscape import describe_landscape, mass_radius, plot_grid_landscape, stepping
+from massspring_landscape import add_stepping_arguments, describe_landscape, mass_radius, plot_grid_landscape, stepping
 
 from bodies.massspring import massspring_circuit
 from neurobody.analysis import REGIONS, Landscape, phase_grid, phase_wander, random_phases
@@ -126,10 +126,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     e.add_argument("--explore-seeds", type=int, default=2, help="systems of each kind per configuration")
     e.add_argument("--explore-every", type=int, default=20, help="sample the exploration every this many steps")
     s = p.add_argument_group("stepping")
-    s.add_argument("--eager", action="store_true", help="do not compile the stepping (slower; no compile wait)")
-    s.add_argument("--chunk", type=int, default=2, help="steps per compiled call (compile time grows with it)")
-    s.add_argument("--threads", type=int, default=1, help="torch threads (more oversubscribe a busy machine)")
-    s.add_argument("--no-progress", action="store_true")
+    add_stepping_arguments(s)
     args = p.parse_args(argv)
     names = list(CONFIGURATIONS) if args.configs == "all" else [n.strip() for n in args.configs.split(",")]
     unknown = [n for n in names if n not in CONFIGURATIONS]
@@ -263,9 +260,11 @@ def explorations(args: argparse.Namespace, configs: dict[str, PaperConfig]) -> t
     results, described = {}, []
     for i, units in enumerate(batches(configs)):
         options = ["--periods", str(args.explore_periods), "--seeds", str(args.explore_seeds), "--seed", str(args.seed)]
-        options += ["--every", str(args.explore_every), "--chunk", str(args.chunk), "--no-figure8"]
+        options += ["--every", str(args.explore_every), "--no-figure8"]
         options += ["--out", str(args.out / "runs" / f"explore_{i}")]
-        ex = explore_args(options + ["--eager"] * args.eager + ["--no-progress"] * args.no_progress)
+        options += ["--chunk", str(args.chunk)] * (args.chunk is not None)
+        flags = {"--eager": args.eager, "--unrolled": args.unrolled, "--no-progress": args.no_progress}
+        ex = explore_args(options + [f for f, on in flags.items() if on])
         per_unit = 2 * ex.seeds
         config = batch_config([configs[u[0]] for u in units], per_unit)
         print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")

@@ -158,9 +158,10 @@ def test_select_takes_part_of_a_batch_as_a_run():
         run.select(2, 2)
 
 
-def test_nonfinite_state_stops_the_run_and_keeps_the_records(tmp_path):
+@pytest.mark.parametrize("loop", [False, True])
+def test_nonfinite_state_stops_the_run_and_keeps_the_records(tmp_path, loop):
     circuit = Circuit({"boom": Exploder(), "osc": Oscillator()}, constants={"osc.f": 0.0})
-    sim = Simulator(circuit, dt=0.01, record=["osc.q"], every=5, chunk=5, progress=False)
+    sim = Simulator(circuit, dt=0.01, record=["osc.q"], every=5, chunk=5, progress=False, loop=loop)
     with pytest.raises(SimulationError, match=r"boom\.y.*batch element\(s\) \[0, 1\]") as info:
         sim.run(circuit.initial_state(2), 3.0, out_dir=tmp_path / "run")
     saved = Run.load(tmp_path / "run")
@@ -188,14 +189,60 @@ def test_float32_is_selectable():
 
 
 @pytest.mark.slow
-def test_compiled_chunks_equal_eager_steps():
-    """The stepping compiles (kept to a small circuit: compiling the paper's takes minutes)."""
-    circuit = _counting_circuit()
+@pytest.mark.parametrize("loop, compile", [(False, True), (True, "cpp_wrapper")])
+def test_compiled_chunks_equal_eager_steps(loop, compile):
+    """The stepping compiles, unrolled and looped (kept to a small circuit: compiling the
+    paper's takes a minute or more); compiled kernels may round differently (fused
+    multiply-adds), so agreement is to 1e-12, and the events are the same."""
+    circuit = _three_counters()
     runs = [
-        Simulator(circuit, dt=0.01, record=["osc.q"], every=4, chunk=4, compile=c, progress=False).run(
-            circuit.initial_state(2), 6.0
+        Simulator(circuit, dt=0.01, record=["osc.q"], every=40, chunk=40, compile=c, loop=loop, progress=False).run(
+            circuit.initial_state(3), 16.0
         )
-        for c in (False, True)
+        for c in (False, compile)
     ]
     torch.testing.assert_close(runs[1].records["osc", "q"], runs[0].records["osc", "q"], rtol=0, atol=1e-12)
+    assert torch.equal(runs[1].events["count.up"].batch, runs[0].events["count.up"].batch)
     torch.testing.assert_close(runs[1].events["count.up"].time, runs[0].events["count.up"].time, rtol=0, atol=1e-12)
+    torch.testing.assert_close(runs[1].events["count.up"].time, runs[0].events["count.up"].time, rtol=0, atol=1e-12)
+
+
+def _three_counters():
+    omega = torch.tensor([1.0, 2.0, 7.0], dtype=torch.float64)
+    return Circuit(
+        {"osc": Oscillator(omega=omega), "count": CrossingCounter()},
+        wires=["osc.q -> count.u"],
+        constants={"osc.f": 0.0},
+    )
+
+
+def _assert_runs_identical(a: Run, b: Run) -> None:
+    assert (a.state == b.state).all()
+    for key in a.records.keys(True, True):
+        assert torch.equal(a.records[key], b.records[key]), key
+    assert a.events.keys() == b.events.keys()
+    for name, ev in a.events.items():
+        for field in ("batch", "time", "values"):
+            assert torch.equal(torch.as_tensor(getattr(ev, field)), torch.as_tensor(getattr(b.events[name], field)))
+
+
+@pytest.mark.parametrize("every, slots", [(50, 4), (1000, 1)])
+def test_looped_chunks_equal_unrolled_chunks_bit_for_bit(every, slots):
+    """advance_loop (a while_loop of single steps) gives the unrolled chunk's states, samples and
+    events exactly; with 1 slot and 1000-step chunks the fast oscillator crosses zero more than
+    once per chunk, so the overflowing chunks are stepped again unrolled and still nothing is lost."""
+    circuit = _three_counters()
+    runs = [
+        Simulator(
+            circuit, dt=0.01, record=["osc.q", "count.count"], every=every, chunk=every, progress=False, **kw
+        ).run(circuit.initial_state(3), 30.0)
+        for kw in ({}, {"loop": True, "event_slots": slots})
+    ]
+    _assert_runs_identical(*runs)
+    assert len(runs[0].events["count.up"].of(2)) == 33  # 7 / (2 pi) crossings per second, over 30 s
+    assert runs[1].meta["loop"] is True
+
+
+def test_event_slots_must_be_positive():
+    with pytest.raises(ValueError, match="event_slots"):
+        Simulator(_three_counters(), dt=0.01, loop=True, event_slots=0)

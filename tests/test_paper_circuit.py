@@ -40,10 +40,24 @@ NUMBA_NAMES = {
 PHASES = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0], [0.0, 0.3, 0.2]], dtype=torch.float64)
 
 
-def _run(config: PaperConfig, phases: torch.Tensor, duration: float, dtype=torch.float64, every: int = 100):
+def _run(config: PaperConfig, phases: torch.Tensor, duration: float, dtype=torch.float64, every: int = 100, **kw):
     circuit = massspring_circuit(config, initial_phase=phases)
-    sim = Simulator(circuit, dt=config.dt, record=["performance.E", "controller.mu", "body.pos"], every=every)
+    sim = Simulator(circuit, dt=config.dt, record=["performance.E", "controller.mu", "body.pos"], every=every, **kw)
     return sim.run(circuit.initial_state(len(phases), dtype=dtype), duration, progress=False)
+
+
+def test_looped_stepping_equals_unrolled_stepping():
+    """The paper's circuit stepped in a while_loop (the fast path of long runs) gives the same
+    records, state and phase events, bit for bit, as unrolled chunks of the same length."""
+    config = PaperConfig(learning=torch.tensor([0.0, 1.0, 1.0]), dt=0.02)
+    runs = [_run(config, PHASES, 40.0, every=100, chunk=100, loop=loop) for loop in (False, True)]
+    assert (runs[0].state == runs[1].state).all()
+    for key in runs[0].records.keys(True, True):
+        assert torch.equal(runs[0].records[key], runs[1].records[key]), key
+    phase = [r.events["phase.phase"] for r in runs]
+    assert len(phase[0]) >= 3 * 4  # CPG 1 crosses about every 8.1 s
+    for field in ("batch", "time", "values"):
+        assert torch.equal(torch.as_tensor(getattr(phase[0], field)), torch.as_tensor(getattr(phase[1], field)))
 
 
 def test_matches_the_independent_numba_loop():

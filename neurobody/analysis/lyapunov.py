@@ -77,17 +77,22 @@ def largest_lyapunov(
     y = torch.cat([y, other])
     total = torch.zeros(b, dtype=y.dtype, device=y.device)
     n_renorm = n_steps // renorm_every
-    tiny = torch.finfo(y.dtype).tiny
     for _ in range(n_renorm):
         for _ in range(renorm_every):
             y = step_fn(y)
         ref, per = y[:b], y[b:].clone()
-        diff = per[:, mask] - ref[:, mask]
-        d = torch.linalg.vector_norm(diff, dim=1).clamp_min(tiny)
-        total = total + torch.log(d / d0)
-        per[:, mask] = ref[:, mask] + diff * (d0 / d)[:, None]
+        growth, per[:, mask] = _renormalise(ref[:, mask], per[:, mask], d0)
+        total = total + growth
         y = torch.cat([ref, per])
     return total / (n_renorm * renorm_every * dt)
+
+
+def _renormalise(ref: Tensor, per: Tensor, d0: float) -> tuple[Tensor, Tensor]:
+    """``log(d / d0)`` of the separation ``d`` of ``per`` from ``ref`` ``[B, D]``, and ``per``
+    pulled back to distance ``d0`` along the same direction."""
+    diff = per - ref
+    d = torch.linalg.vector_norm(diff, dim=1).clamp_min(torch.finfo(diff.dtype).tiny)
+    return torch.log(d / d0), ref + diff * (d0 / d)[:, None]
 
 
 def lyapunov_of_circuit(
@@ -102,20 +107,21 @@ def lyapunov_of_circuit(
 ) -> Tensor:
     """The largest Lyapunov exponent (1/s) of each system of a circuit run from ``state``.
 
-    Every state port is flattened into one vector per system; only the continuous ports are
-    displaced and measured. The discrete states (in the paper's circuit, the phase monitor's
-    latched phases, validity, crossing times and period) are not perturbed: each copy carries
-    its own through :meth:`~neurobody.simulator.Simulator.step_state` (which packs the state and
-    calls :meth:`~neurobody.simulator.Simulator.step`), so a copy whose crossing falls a step
-    later latches it a step later, as its own trajectory does. Time advances from ``t0`` with
-    the simulator's step; the two copies run as one batch of ``2B`` unless the circuit has
-    per-system parameters, in which case each half is stepped with them.
+    The continuous state ports are displaced and measured; the discrete states (in the paper's
+    circuit, the phase monitor's latched phases, validity, crossing times and period) are not
+    perturbed: each copy carries its own, so a copy whose crossing falls a step later latches it
+    a step later, as its own trajectory does. The reference and the displaced copy are each
+    advanced with :meth:`~neurobody.simulator.Simulator.run` over one renormalisation interval
+    at a time, so a compiled, looped simulator (``compile=..., loop=True``) measures long
+    horizons fast; per-system parameters of the circuit apply to both copies. Give the
+    simulator no recorded keys (its records of each interval are dropped).
 
     Args:
-        simulator: gives the circuit, the step ``dt`` and the integrator.
+        simulator: gives the circuit, the step ``dt`` and the stepping.
         state: the start ``[B]`` (e.g. ``circuit.initial_state(B)`` or ``run.state``).
-        duration: the measured time (s) after the transient.
-        renorm_time: the time between renormalisations (s; e.g. one CPG period).
+        duration: the measured time (s) after the transient (whole intervals count).
+        renorm_time: the time between renormalisations (s; e.g. one CPG period); a multiple of
+            the step.
         d0: the separation kept in the continuous state.
         transient: time run first without measuring (s).
         t0: the time of ``state``.
@@ -124,41 +130,41 @@ def lyapunov_of_circuit(
     Returns:
         ``[B]`` exponents in 1/s.
     """
-    circuit, dt = simulator.circuit, simulator.dt
-    ports = [(name, p) for name, block in circuit.blocks.items() for p in block.state_ports]
-    sizes = [math.prod(p.shape) for _, p in ports]
+    steps = int(round(renorm_time / simulator.dt))
+    n_renorm = int(duration // renorm_time)
+    if steps < 1 or n_renorm < 1:
+        raise ValueError(f"need dt <= renorm_time <= duration, got {renorm_time=}, {duration=}")
+    if not d0 > 0:
+        raise ValueError(f"d0 must be > 0, got {d0}")
+    ports = [(name, p) for name, block in simulator.circuit.blocks.items() for p in block.state_ports]
+    continuous = [(name, p) for name, p in ports if not p.discrete]
     b = int(state.batch_size[0])
-    try:
-        circuit.check_batch(2 * b)
-        piece = None
-    except ValueError:
-        piece = b  # per-system parameters of batch B: step the reference and the copy apart
 
-    def flatten(td: TensorDict, t: Tensor) -> Tensor:
-        y = torch.cat([td[name, p.name].reshape(t.shape[0], -1) for name, p in ports], dim=1)
-        return torch.cat([y, t.to(y)], dim=1)
+    def flat(td: TensorDict) -> Tensor:
+        return torch.cat([td[name, p.name].reshape(b, -1) for name, p in continuous], dim=1)
 
-    def step(y: Tensor) -> Tensor:
-        parts = []
-        for h in y.split(piece or y.shape[0]):
-            *values, t = h.split([*sizes, 1], dim=1)
-            nested: dict[str, dict[str, Tensor]] = {}
-            for (name, p), v in zip(ports, values, strict=True):
-                nested.setdefault(name, {})[p.name] = v.reshape(-1, *p.shape)
-            td, _ = simulator.step_state(TensorDict(nested, batch_size=[h.shape[0]]), float(t[0, 0]))
-            parts.append(flatten(td, t + dt))
-        return torch.cat(parts)
+    def with_flat(td: TensorDict, y: Tensor) -> TensorDict:
+        td = td.clone()
+        for (name, p), part in zip(
+            continuous, y.split([math.prod(p.shape) for _, p in continuous], dim=1), strict=True
+        ):
+            td[name, p.name] = part.reshape(b, *p.shape).to(td[name, p.name].dtype)
+        return td
 
-    time = torch.full((b, 1), t0, dtype=torch.float64, device=state.device)
-    mask = torch.tensor([not p.discrete for (_, p), n in zip(ports, sizes, strict=True) for _ in range(n)] + [False])
-    return largest_lyapunov(
-        step,
-        flatten(state, time),
-        dt,
-        n_steps=int(round(duration / dt)),
-        renorm_every=max(1, int(round(renorm_time / dt))),
-        d0=d0,
-        transient_steps=int(round(transient / dt)),
-        perturbed=mask,
-        seed=seed,
-    )
+    def advance(td: TensorDict, t: float, seconds: float) -> tuple[TensorDict, float]:
+        run = simulator.run(td, seconds, t0=t, progress=False)
+        return run.state, run.t
+
+    ref, t = (state, t0) if transient <= 0 else advance(state, t0, transient)
+    gen = torch.Generator().manual_seed(seed)
+    y = flat(ref)
+    direction = torch.randn(y.shape, generator=gen, dtype=torch.float64).to(y)
+    direction = direction / torch.linalg.vector_norm(direction, dim=1, keepdim=True)
+    per = with_flat(ref, y + d0 * direction)
+    total = torch.zeros(b, dtype=torch.float64, device=y.device)
+    for _ in range(n_renorm):
+        (ref, t_next), (per, _) = advance(ref, t, steps * simulator.dt), advance(per, t, steps * simulator.dt)
+        growth, pulled = _renormalise(flat(ref), flat(per), d0)
+        total = total + growth
+        per, t = with_flat(per, pulled), t_next
+    return total / (n_renorm * steps * simulator.dt)

@@ -1,0 +1,47 @@
+"""The mass-spring recipes end to end at a tiny size (eager, a coarse step, a few periods): they
+write their figures and a summary whose numbers come from the runs (the long runs are the
+recipes' job, not the tests')."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+STEPPING = ["--dt", "0.05", "--eager", "--no-progress"]
+
+
+@pytest.fixture
+def recipe(monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+    return importlib.import_module
+
+
+def _is_png(path: Path) -> bool:
+    return path.stat().st_size > 1000 and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_path):
+    explore = recipe("massspring_explore")
+    tiny = ["--periods", "6", "--seeds", "1", "--every", "10"]
+    tiny += ["--fig8-grid", "2", "--fig8-revolutions", "3", "--fig8-learn", "2", "--fig8-steps", "1"]
+    summary = explore.main(["--out", str(tmp_path / "ex")] + tiny + STEPPING)
+    saved = json.loads((tmp_path / "ex" / "summary.json").read_text())
+    assert set(saved["claims"]) == {"d", "e", "f"}
+    assert saved["exploration"]["steps"] == round(6 * explore.PERIOD / 0.05)
+    pngs = sorted(p.name for p in (tmp_path / "ex").glob("*.png"))
+    assert len(pngs) >= 4 and all(_is_png(tmp_path / "ex" / p) for p in pngs)
+    assert summary["claims"].keys() == saved["claims"].keys()
+
+
+def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
+    landscape = recipe("massspring_landscape")
+    tiny = ["--grid", "2", "--revolutions", "3", "--mu", "0,1", "--fig3-runs", "1", "--fig3-revolutions", "3"]
+    summary = landscape.main(["--out", str(tmp_path / "land"), "--lyapunov-periods", "2"] + tiny + STEPPING)
+    lam = summary["figure3"]["lyapunov_per_s"]
+    assert set(lam) == {"0", "1"} and all(math.isfinite(v) for vs in lam.values() for v in vs)
+    assert _is_png(tmp_path / "land" / "fig3_poincare_mu.png") and _is_png(tmp_path / "land" / "fig4_landscape.png")
