@@ -225,6 +225,12 @@ class Simulator:
         elif not self.compile or n != self.chunk:
             return self.advance
         if self._compiled is None:
+            # dynamo keeps its compiled graphs per code object, so every circuit compiled in one
+            # process (a sweep's dozen) counts against one limit, past which it silently runs eager
+            torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 256)
+            torch._dynamo.config.accumulated_recompile_limit = max(
+                torch._dynamo.config.accumulated_recompile_limit, 4096
+            )
             options = {"cpp_wrapper": True} if self.compile == "cpp_wrapper" else None
             fn = self.advance_loop if self.loop else self.advance
             self._compiled = torch.compile(fn, dynamic=False, options=options)
@@ -261,6 +267,10 @@ class Simulator:
                 rows.append((name, b, at[s, b], values[s, b]))
         return rows
 
+    def steps_of(self, duration: float) -> int:
+        """The steps :meth:`run` takes for ``duration`` seconds."""
+        return int(round(duration / self.dt))
+
     # -- running ---------------------------------------------------------------------------------
     def run(
         self,
@@ -283,7 +293,7 @@ class Simulator:
         """
         if not (duration >= 0 and math.isfinite(duration)):
             raise ValueError(f"duration must be >= 0, got {duration}")
-        steps = int(round(duration / self.dt))
+        steps = self.steps_of(duration)
         batch = int(state.batch_size[0])
         yc, yd = self.circuit.pack(state)
         self.circuit.to(dtype=yc.dtype, device=yc.device)

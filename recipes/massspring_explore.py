@@ -52,7 +52,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from massspring_landscape import add_stepping_arguments, stepping  # noqa: E402
+from massspring_landscape import add_stepping_arguments, complete_run, stepping  # noqa: E402
 
 from bodies.massspring import massspring_circuit  # noqa: E402
 from neurobody.analysis import (  # noqa: E402
@@ -170,18 +170,22 @@ def make_config(args: argparse.Namespace) -> PaperConfig:
 
 
 # -- the exploration run ------------------------------------------------------------------------
-def explore(args: argparse.Namespace, config: PaperConfig, copies: int = 1) -> tuple[Run, dict]:
+def explore(args: argparse.Namespace, config: PaperConfig, copies: int = 1, resume: bool = False) -> tuple[Run, dict]:
     """Both kinds of system, ``args.seeds`` each, as one batch: basic systems first.
 
     With ``copies`` > 1 the batch holds that many such blocks of ``2 * args.seeds`` systems one
     after the other (the same initial phases in each), and ``config``'s per-batch parameters
     have ``copies * 2 * args.seeds`` entries (a sweep's configurations in one batch);
-    ``run.select`` takes one block out for :func:`analyse`."""
+    ``run.select`` takes one block out for :func:`analyse`. With ``resume`` a complete run of
+    the same length already in ``args.out / "run"`` is loaded instead of run again."""
     phases = random_phases(args.seeds, args.seed).repeat(2 * copies, 1)
     learning = torch.tensor([0.0] * args.seeds + [1.0] * args.seeds, dtype=torch.float64).repeat(copies)
+    batch = len(learning)
+    steps = int(round(args.periods * PERIOD / config.dt))
+    if resume and (done := complete_run(args.out / "run", steps)) is not None:
+        return done, {"systems": batch, "steps": done.steps, "reused": str(args.out / "run")}
     circuit = massspring_circuit(config.with_(learning=learning), initial_phase=phases)
     sim = Simulator(circuit, config.dt, record=RECORD, every=args.every, **stepping(args))
-    batch = len(learning)
     state = circuit.initial_state(batch)
     start = time.perf_counter()
     # a few steps first, so the compilation is timed apart from the stepping

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -104,6 +105,19 @@ def stepping(args) -> dict:
         "chunk": args.chunk or (LOOP_CHUNK if loop else UNROLLED_CHUNK),
         "progress": not args.no_progress,
     }
+
+
+def complete_run(folder: Path, steps: int) -> Run | None:
+    """The run saved in ``folder`` if it completed all ``steps`` steps (a resumed recipe reuses
+    it), else ``None``; an incomplete or different run there is removed, to be run again."""
+    meta = folder / "meta.json"
+    if meta.exists():
+        saved = json.loads(meta.read_text())
+        if saved.get("complete") and saved.get("steps") == steps:
+            return Run.load(folder)
+    if folder.exists():
+        shutil.rmtree(folder)
+    return None
 
 
 def mass_radius(run: Run, periods: float = 10.0) -> Tensor:

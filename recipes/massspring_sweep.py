@@ -54,7 +54,14 @@ from pathlib import Path
 import torch
 from massspring_explore import analyse, claim_d, claim_e, explore, pooled_kinds, strict_json
 from massspring_explore import parse_args as explore_args
-from massspring_landscape import add_stepping_arguments, describe_landscape, mass_radius, plot_grid_landscape, stepping
+from massspring_landscape import (
+    add_stepping_arguments,
+    complete_run,
+    describe_landscape,
+    mass_radius,
+    plot_grid_landscape,
+    stepping,
+)
 
 from bodies.massspring import massspring_circuit
 from neurobody.analysis import REGIONS, Landscape, phase_grid, phase_wander, random_phases
@@ -108,6 +115,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("runs/massspring_sweep"), help="output folder (new)")
     p.add_argument("--configs", default="all", help="comma-separated configuration names (default: all)")
     p.add_argument("--list", action="store_true", help="print the configurations and stop")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse the complete runs already in --out (an interrupted sweep goes on where it stopped)",
+    )
     p.add_argument("--dt", type=float, default=WORKING.dt, help="the step of every configuration (s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the grid's deviations and the random phases")
     g = p.add_argument_group("1-2: the basic landscape and the wander at mu = 1 (one run per batch)")
@@ -224,7 +236,9 @@ def landscapes_and_wander(args: argparse.Namespace, configs: dict[str, PaperConf
         sim = Simulator(circuit, args.dt, record=["body.com_pos"], every=args.every, **stepping(args))
         print(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
         start = time.perf_counter()
-        run = sim.run(circuit.initial_state(len(phases)), duration, out_dir=args.out / "runs" / f"landscape_{i}")
+        folder = args.out / "runs" / f"landscape_{i}"
+        run = complete_run(folder, sim.steps_of(duration)) if args.resume else None
+        run = run or sim.run(circuit.initial_state(len(phases)), duration, out_dir=folder)
         wall = time.perf_counter() - start
         described.append({"stage": "landscape", "units": units, "systems": len(phases), "wall_s": wall})
         for u, names in enumerate(units):
@@ -268,7 +282,7 @@ def explorations(args: argparse.Namespace, configs: dict[str, PaperConfig]) -> t
         per_unit = 2 * ex.seeds
         config = batch_config([configs[u[0]] for u in units], per_unit)
         print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
-        run, timing = explore(ex, config, copies=len(units))
+        run, timing = explore(ex, config, copies=len(units), resume=args.resume)
         described.append({"stage": "explore", "units": units, **timing})
         for u, names in enumerate(units):
             systems, visits, data = analyse(run.select(u * per_unit, (u + 1) * per_unit), ex.seeds)
@@ -400,8 +414,8 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"{name:24s} {description}")
         return {}
     torch.set_num_threads(args.threads)
-    if args.out.exists() and any(args.out.iterdir()):
-        raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
+    if args.out.exists() and any(args.out.iterdir()) and not args.resume:
+        raise SystemExit(f"{args.out} exists and is not empty: choose a new --out (or --resume it)")
     args.out.mkdir(parents=True, exist_ok=True)
     summary = run_sweep(args)
     (args.out / "sweep_summary.json").write_text(json.dumps(strict_json(summary), indent=1, default=float))

@@ -70,6 +70,14 @@ def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
     assert len(rows) == 1 + len(names) and rows[1].startswith("| default |")
     with pytest.raises(SystemExit, match="not empty"):
         sweep.main(["--out", str(out)])
+    # an interrupted sweep resumes: its complete runs are loaded, an incomplete one is run again
+    meta = out / "runs" / "explore_1" / "run" / "meta.json"
+    meta.write_text(meta.read_text().replace('"complete": true', '"complete": false'))
+    again = sweep.main(["--out", str(out), "--configs", ",".join(names), "--resume"] + explore + TINY)
+    reused = [b.get("reused") for b in again["batches"] if b["stage"] == "explore"]
+    assert reused[0] == str(out / "runs" / "explore_0" / "run") and reused[1] is None
+    for name in names:
+        assert again["configurations"][name]["explore"]["claims"] == results[name]["explore"]["claims"], name
 
     # prestretch_3 alone gives what it gave in the batch
     alone = sweep.parse_args(["--out", str(tmp_path / "alone"), "--configs", "prestretch_3"] + TINY)
