@@ -138,6 +138,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     g.add_argument("--phase-offset", type=float, help="the angle read-out's offset (rad; default pi)")
     g.add_argument("--learning-target", choices=("alpha", "drive"), help="eq (11)'s target")
     g.add_argument("--prestretch", type=float, help="anchor distance in rest lengths (working: 2, printed: 1)")
+    g.add_argument(
+        "--variance",
+        type=float,
+        help="sigma^2 of eq (20)'s Gaussians (the caption's 0.4; 0.2 reads 0.4 as the exponent's 2 sigma^2)",
+    )
     f = p.add_argument_group("Figure 8 (landscape deformation by learning)")
     f.add_argument("--no-figure8", action="store_true", help="skip Figure 8")
     f.add_argument("--fig8-grid", type=int, help=f"grid points per axis (default {SMALL['fig8_grid']}; paper 20)")
@@ -162,7 +167,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def make_config(args: argparse.Namespace) -> PaperConfig:
     """The working configuration (or the printed one) with the readings given on the command line."""
     config = PaperConfig.printed() if args.printed else PaperConfig()
-    fields = ("ib_sign", "ed_rule", "amplitude", "phase_definition", "phase_offset", "learning_target", "prestretch")
+    fields = (
+        "ib_sign",
+        "ed_rule",
+        "amplitude",
+        "phase_definition",
+        "phase_offset",
+        "learning_target",
+        "prestretch",
+        "variance",
+    )
     changes = {k: getattr(args, k) for k in fields if getattr(args, k) is not None}
     if args.dt is not None:
         changes["dt"] = args.dt
@@ -170,19 +184,22 @@ def make_config(args: argparse.Namespace) -> PaperConfig:
 
 
 # -- the exploration run ------------------------------------------------------------------------
-def explore(args: argparse.Namespace, config: PaperConfig, copies: int = 1, resume: bool = False) -> tuple[Run, dict]:
+def explore(
+    args: argparse.Namespace, config: PaperConfig, copies: int = 1, resume: bool = False, label: str = ""
+) -> tuple[Run, dict]:
     """Both kinds of system, ``args.seeds`` each, as one batch: basic systems first.
 
     With ``copies`` > 1 the batch holds that many such blocks of ``2 * args.seeds`` systems one
     after the other (the same initial phases in each), and ``config``'s per-batch parameters
     have ``copies * 2 * args.seeds`` entries (a sweep's configurations in one batch);
     ``run.select`` takes one block out for :func:`analyse`. With ``resume`` a complete run of
-    the same length already in ``args.out / "run"`` is loaded instead of run again."""
+    the same length and ``label`` (saved in its meta) already in ``args.out / "run"`` is loaded
+    instead of run again."""
     phases = random_phases(args.seeds, args.seed).repeat(2 * copies, 1)
     learning = torch.tensor([0.0] * args.seeds + [1.0] * args.seeds, dtype=torch.float64).repeat(copies)
     batch = len(learning)
     steps = int(round(args.periods * PERIOD / config.dt))
-    if resume and (done := complete_run(args.out / "run", steps)) is not None:
+    if resume and (done := complete_run(args.out / "run", steps, label)) is not None:
         return done, {"systems": batch, "steps": done.steps, "reused": str(args.out / "run")}
     circuit = massspring_circuit(config.with_(learning=learning), initial_phase=phases)
     sim = Simulator(circuit, config.dt, record=RECORD, every=args.every, **stepping(args))
@@ -192,7 +209,7 @@ def explore(args: argparse.Namespace, config: PaperConfig, copies: int = 1, resu
     sim.run(state, sim.chunk * config.dt, progress=False)
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    run = sim.run(state, args.periods * PERIOD, out_dir=args.out / "run")
+    run = sim.run(state, args.periods * PERIOD, out_dir=args.out / "run", meta={"label": label})
     wall = time.perf_counter() - start
     timing = {
         "systems": batch,

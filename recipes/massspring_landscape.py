@@ -107,13 +107,15 @@ def stepping(args) -> dict:
     }
 
 
-def complete_run(folder: Path, steps: int) -> Run | None:
-    """The run saved in ``folder`` if it completed all ``steps`` steps (a resumed recipe reuses
-    it), else ``None``; an incomplete or different run there is removed, to be run again."""
+def complete_run(folder: Path, steps: int, label: str) -> Run | None:
+    """The run saved in ``folder`` if it completed all ``steps`` steps and its meta carries
+    ``label`` (what it ran, e.g. a sweep batch's configurations), so that a resumed recipe can
+    reuse it; else ``None``, and an incomplete or different run there is removed, to be run
+    again."""
     meta = folder / "meta.json"
     if meta.exists():
         saved = json.loads(meta.read_text())
-        if saved.get("complete") and saved.get("steps") == steps:
+        if saved.get("complete") and saved.get("steps") == steps and saved.get("label") == label:
             return Run.load(folder)
     if folder.exists():
         shutil.rmtree(folder)

@@ -91,6 +91,10 @@ CONFIGURATIONS: dict[str, tuple[str, PaperConfig]] = {
         WORKING.with_(reference_length=2.0, scale_length=2.0),
     ),
     "target_drive": ("eq (11)'s error relative to the CPG drive x^cpg", WORKING.with_(learning_target="drive")),
+    "narrow_landscape": (
+        "eq (20) with 2 sigma^2 = 0.4 (the caption's 'variance 0.4' as the exponent's denominator)",
+        WORKING.with_(variance=0.2),
+    ),
 }
 #: the PaperConfig fields the circuit takes per system (per-batch tensors [B]) in a sweep batch
 BATCHED = ("ib_sign", "phase_offset", "prestretch", "spindle_weight", "g", "reference_length", "scale_length")
@@ -236,9 +240,9 @@ def landscapes_and_wander(args: argparse.Namespace, configs: dict[str, PaperConf
         sim = Simulator(circuit, args.dt, record=["body.com_pos"], every=args.every, **stepping(args))
         print(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
         start = time.perf_counter()
-        folder = args.out / "runs" / f"landscape_{i}"
-        run = complete_run(folder, sim.steps_of(duration)) if args.resume else None
-        run = run or sim.run(circuit.initial_state(len(phases)), duration, out_dir=folder)
+        folder, label = args.out / "runs" / f"landscape_{i}", f"landscape {units}"
+        run = complete_run(folder, sim.steps_of(duration), label) if args.resume else None
+        run = run or sim.run(circuit.initial_state(len(phases)), duration, out_dir=folder, meta={"label": label})
         wall = time.perf_counter() - start
         described.append({"stage": "landscape", "units": units, "systems": len(phases), "wall_s": wall})
         for u, names in enumerate(units):
@@ -282,7 +286,7 @@ def explorations(args: argparse.Namespace, configs: dict[str, PaperConfig]) -> t
         per_unit = 2 * ex.seeds
         config = batch_config([configs[u[0]] for u in units], per_unit)
         print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
-        run, timing = explore(ex, config, copies=len(units), resume=args.resume)
+        run, timing = explore(ex, config, copies=len(units), resume=args.resume, label=f"explore {units}")
         described.append({"stage": "explore", "units": units, **timing})
         for u, names in enumerate(units):
             systems, visits, data = analyse(run.select(u * per_unit, (u + 1) * per_unit), ex.seeds)
