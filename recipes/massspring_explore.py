@@ -52,7 +52,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from massspring_landscape import add_stepping_arguments, complete_run, stepping  # noqa: E402
+from massspring_landscape import add_stepping_arguments, complete_run, new_out_folder, stepping  # noqa: E402
 
 from bodies.massspring import massspring_circuit  # noqa: E402
 from neurobody.analysis import (  # noqa: E402
@@ -580,9 +580,7 @@ def strict_json(x):
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
-    if args.out.exists() and any(args.out.iterdir()):
-        raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
-    args.out.mkdir(parents=True, exist_ok=True)
+    new_out_folder(args.out)
     config = make_config(args)
     start = time.perf_counter()
     run, timing = explore(args, config)

@@ -107,6 +107,14 @@ def stepping(args) -> dict:
     }
 
 
+def new_out_folder(out: Path, resume: bool = False, hint: str = "") -> None:
+    """Create a recipe's output folder; one that already holds files is refused (``hint`` is
+    added to the message) unless ``resume``."""
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise SystemExit(f"{out} exists and is not empty: choose a new --out{hint}")
+    out.mkdir(parents=True, exist_ok=True)
+
+
 def complete_run(folder: Path, steps: int, label: str) -> Run | None:
     """The run saved in ``folder`` if it completed all ``steps`` steps and its meta carries
     ``label`` (what it ran, e.g. a sweep batch's configurations), so that a resumed recipe can
@@ -233,9 +241,7 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
-    if args.out.exists() and any(args.out.iterdir()):
-        raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
-    args.out.mkdir(parents=True, exist_ok=True)
+    new_out_folder(args.out)
     config = PaperConfig.printed() if args.printed else PaperConfig()
     dt = args.dt or config.dt
     summary = {

@@ -59,6 +59,7 @@ from massspring_landscape import (
     complete_run,
     describe_landscape,
     mass_radius,
+    new_out_folder,
     plot_grid_landscape,
     stepping,
 )
@@ -418,9 +419,7 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"{name:24s} {description}")
         return {}
     torch.set_num_threads(args.threads)
-    if args.out.exists() and any(args.out.iterdir()) and not args.resume:
-        raise SystemExit(f"{args.out} exists and is not empty: choose a new --out (or --resume it)")
-    args.out.mkdir(parents=True, exist_ok=True)
+    new_out_folder(args.out, args.resume, hint=" (or --resume it)")
     summary = run_sweep(args)
     (args.out / "sweep_summary.json").write_text(json.dumps(strict_json(summary), indent=1, default=float))
     print(write_table(args, summary["configurations"], args.out / "sweep_table.md"))
