@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 
+import torch
 from torch import Tensor
 
 from ..block import as_parameter
@@ -32,7 +33,7 @@ from ..blocks import (
     SpeedPerformance,
 )
 from ..blocks.bifurcation import z_of_mu
-from ..blocks.constants import EPS_STABLE, PERIOD
+from ..blocks.constants import BVP_DELTA, EPS_COUPLING, EPS_STABLE, PERIOD
 from ..blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS
 from ..body import NativeBody
 from ..circuit import Circuit
@@ -69,6 +70,11 @@ class PaperConfig:
     """
 
     tau: float | Tensor = 1.0
+    #: the sensory coupling strengths delta and epsilon of eqs (1)-(2) (float or ``[B]``)
+    delta: float | Tensor = BVP_DELTA
+    eps_coupling: float | Tensor = EPS_COUPLING
+    #: how far eq (8) lowers z at mu = 1 (0.32: from 0.73 down to 0.41; float or ``[B]``)
+    z_span: float | Tensor = 0.32
     period: float = PERIOD
     spindle_weight: float | Tensor = 0.6
     ib_sign: float | Tensor = -1.0
@@ -81,11 +87,17 @@ class PaperConfig:
     eps_stable: float = EPS_STABLE
     learning: float | Tensor = 1.0
     learning_target: str = "alpha"
+    #: bounded learning (additions; eq 11 as printed is unbounded): the pull towards the
+    #: homosynaptic weights (1/s) and the bound on each weight row's norm, while learning is on
+    weight_decay: float | Tensor = 0.0
+    weight_bound: float | Tensor = math.inf
     phase_definition: str = "angle"
     phase_offset: float | Tensor = math.pi
     performance: str = "landscape"
-    centers: tuple[tuple[float, ...], ...] = PAPER_CENTERS
-    heights: tuple[float, ...] = PAPER_HEIGHTS
+    #: the map's Gaussians (eq 20): ``K`` centres and heights, or per batch element ``[B, K, d]``
+    #: and ``[B, K]`` tensors
+    centers: tuple[tuple[float, ...], ...] | Tensor = PAPER_CENTERS
+    heights: tuple[float, ...] | Tensor = PAPER_HEIGHTS
     variance: float = 0.4
     speed_scale: float | Tensor = 1.0
     hold_pattern: bool = False
@@ -167,9 +179,10 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
     n = body.n_muscles
     tau_h = 5 * config.period
     if config.performance == "landscape":
-        if len(config.centers[0]) != n - 1:
+        dim = torch.as_tensor(config.centers).shape[-1]
+        if dim != n - 1:
             raise ValueError(
-                f"the landscape has {len(config.centers[0])}-D centers but {n} muscles give {n - 1} phase differences;"
+                f"the landscape has {dim}-D centers but {n} muscles give {n - 1} phase differences;"
                 " pass centers of that dimension or use performance='speed'"
             )
         performance = LandscapePerformance(
@@ -183,22 +196,39 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
         "sam": SAM(
             n, tau_h=tau_h, ib_sign=config.ib_sign, spindle_weight=config.spindle_weight, amplitude=config.amplitude
         ),
-        "cpg": CPG(n, tau=config.tau, initial_phase=initial_phase, phase_offset=config.phase_offset),
+        "cpg": CPG(
+            n,
+            tau=config.tau,
+            delta=config.delta,
+            eps_coupling=config.eps_coupling,
+            initial_phase=initial_phase,
+            phase_offset=config.phase_offset,
+        ),
         "alpha": AlphaMotorNeuron(n, g=config.g),
         "plasticity": ReflexPlasticity(
-            n, tau_h=tau_h, tau_eta=config.period, eps_stable=config.eps_stable, gain=config.learning
+            n,
+            tau_h=tau_h,
+            tau_eta=config.period,
+            eps_stable=config.eps_stable,
+            gain=config.learning,
+            decay=config.weight_decay,
+            max_norm=config.weight_bound,
         ),
         "phase": PhaseMonitor(n, definition=config.phase_definition, offset=config.phase_offset),
     }
     constants: dict[str, float | Tensor] = {}
     if config.fixed_mu is None:
         blocks["controller"] = BifurcationController(
-            period=config.period, eps_stable=config.eps_stable, ed_rule=config.ed_rule, initial_ed=config.initial_ed
+            period=config.period,
+            eps_stable=config.eps_stable,
+            z_span=config.z_span,
+            ed_rule=config.ed_rule,
+            initial_ed=config.initial_ed,
         )
         blocks["performance"] = performance
     else:
         mu = as_parameter(config.fixed_mu, "fixed_mu")
-        constants["cpg.z"] = z_of_mu(mu, config.eps_stable)
+        constants["cpg.z"] = z_of_mu(mu, config.eps_stable, z_span=as_parameter(config.z_span, "z_span"))
         constants["plasticity.mu"] = mu
     disconnected = ["cpg.I"] if config.hold_pattern else []
     return Circuit(blocks, paper_wires(config), constants=constants, disconnected=disconnected)

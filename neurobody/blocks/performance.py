@@ -50,8 +50,9 @@ class LandscapePerformance(Block):
     dE/dt = -E + P``.
 
     Args:
-        centers: the Gaussians' means, ``K`` tuples of ``d`` phases (``d = n - 1`` for ``n`` CPGs).
-        heights: their maxima, ``K`` values.
+        centers: the Gaussians' means, ``K`` tuples of ``d`` phases (``d = n - 1`` for ``n`` CPGs),
+            or ``[B, K, d]``: a map per batch element.
+        heights: their maxima, ``K`` values (or ``[B, K]``).
         variance: ``sigma^2`` (> 0; float, ``[B]``, or ``[B, K]`` per Gaussian).
         tau_e: the time constant of eq (23) (> 0; float or ``[B]``).
 
@@ -69,17 +70,23 @@ class LandscapePerformance(Block):
         super().__init__()
         c = torch.as_tensor(centers, dtype=torch.float64)
         h = torch.as_tensor(heights, dtype=torch.float64)
-        if c.dim() != 2 or c.shape[0] == 0 or c.shape[1] == 0:
-            raise ValueError(
-                f"centers must be a non-empty sequence of equal-length phase tuples, got shape {tuple(c.shape)}"
-            )
-        if h.shape != (c.shape[0],):
-            raise ValueError(f"heights must give one value per center ({c.shape[0]}), got shape {tuple(h.shape)}")
-        check_positive(variance=variance, tau_e=tau_e)
-        k, d = c.shape
         # a leading batch dimension of 1: shared by the batch, and not mistaken for a batch size
-        self.register_buffer("centers", c.unsqueeze(0))
-        self.register_buffer("heights", h.unsqueeze(0))
+        c = c.unsqueeze(0) if c.dim() == 2 else c
+        h = h.unsqueeze(0) if h.dim() == 1 else h
+        if c.dim() != 3 or c.shape[1] == 0 or c.shape[2] == 0:
+            raise ValueError(
+                "centers must be a non-empty sequence of equal-length phase tuples [K, d] (or per batch"
+                f" element [B, K, d]), got shape {tuple(torch.as_tensor(centers).shape)}"
+            )
+        if h.dim() != 2 or h.shape[1] != c.shape[1]:
+            raise ValueError(
+                f"heights must give one value per center ({c.shape[1]}; [K] or [B, K]), got shape"
+                f" {tuple(torch.as_tensor(heights).shape)}"
+            )
+        check_positive(variance=variance, tau_e=tau_e)
+        k, d = c.shape[1:]
+        self.register_buffer("centers", c)
+        self.register_buffer("heights", h)
         register_parameters(self, k, variance=variance)
         register_parameters(self, None, tau_e=tau_e)
         self.state_ports = (Port("E", (1,)),)

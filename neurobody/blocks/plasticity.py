@@ -10,6 +10,12 @@ is in the stable regime (``mu < eps``).
 Readings: the printed target is the motor output ``alpha``; the architecture may wire another
 signal (e.g. the CPG drive) into ``target``. ``gain`` (an addition, 1 in the paper) multiplies
 ``dw/dt`` so that basic (``gain = 0``) and learning systems can share one batch.
+
+Bounded learning (additions; eq 11 as printed lets the weights grow without bound): while
+learning is on, ``decay`` pulls the weights back towards the homosynaptic ones,
+``- decay eta (w - w0)``, and ``max_norm`` pulls each neuron's weight row back once its norm
+exceeds the bound, ``- eta (|w_i| - max_norm)^+ w_i / (|w_i| tau_eta)``. Both are 0 / inf by
+default (eq 11 as printed).
 """
 
 from __future__ import annotations
@@ -35,8 +41,10 @@ class ReflexPlasticity(Block):
         tau_eta: the time constant of the learning rate, eq (12) (> 0; ``T``).
         eps_stable: the stability threshold ``epsilon`` (> 0).
         gain: multiplies ``dw/dt`` (float, ``[B]`` or ``[B, n]`` per neuron; 0 freezes the weights).
+        decay: the pull towards the homosynaptic weights (>= 0, 1/s; float or ``[B]``).
+        max_norm: the bound on each neuron's weight-row norm (> 0; ``inf``: none; float or ``[B]``).
 
-    ``tau_h``, ``tau_eta`` and ``eps_stable`` may be floats or ``[B]`` tensors.
+    ``tau_h``, ``tau_eta``, ``eps_stable``, ``decay`` and ``max_norm`` may be floats or ``[B]`` tensors.
 
     Ports: inputs ``target`` (n,), ``afferents`` (2n,), ``mu`` (1,); states ``w`` (n, 2n), ``eta``
     (1,), ``target_mean`` (n,), ``afferent_mean`` (2n,); output ``weights`` (n, 2n) (state only).
@@ -52,13 +60,19 @@ class ReflexPlasticity(Block):
         tau_eta: float | Tensor = PERIOD,
         eps_stable: float | Tensor = EPS_STABLE,
         gain: float | Tensor = 1.0,
+        decay: float | Tensor = 0.0,
+        max_norm: float | Tensor = float("inf"),
     ) -> None:
         super().__init__()
         check_count(n=n)
-        check_positive(tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
+        check_positive(tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable, max_norm=max_norm)
+        if bool(torch.any(torch.as_tensor(decay) < 0)):
+            raise ValueError(f"decay must be >= 0, got {decay}")
         self.n = n
         register_parameters(self, None, tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
+        register_parameters(self, None, decay=decay, max_norm=max_norm)
         register_parameters(self, n, gain=gain)
+        self.register_buffer("w0", homosynaptic_weights(n)[None], persistent=False)
         self.state_ports = (
             Port("w", (n, 2 * n)),
             Port("eta", (1,)),
@@ -74,8 +88,14 @@ class ReflexPlasticity(Block):
         centred = afferents - state["afferent_mean"]
         error = (target - state["target_mean"]) - torch.einsum("bik,bk->bi", w, centred)
         rate = self.gain * eta * error
+        dw = rate.unsqueeze(-1) * centred.unsqueeze(-2)
+        learning = (self.gain * eta).unsqueeze(-1)
+        dw = dw - self.decay.unsqueeze(-1) * learning * (w - self.w0)
+        norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True)
+        excess = (norm - self.max_norm.unsqueeze(-1)).clamp(min=0)
+        dw = dw - learning * excess * w / (norm.clamp(min=1e-12) * self.tau_eta.unsqueeze(-1))
         return {
-            "w": rate.unsqueeze(-1) * centred.unsqueeze(-2),
+            "w": dw,
             "eta": lowpass(eta, heaviside(self.eps_stable - inputs["mu"]), self.tau_eta),
             "target_mean": lowpass(state["target_mean"], target, self.tau_h),
             "afferent_mean": lowpass(state["afferent_mean"], afferents, self.tau_h),
