@@ -153,5 +153,6 @@ def massspring_circuit(
     """
     config = config or PaperConfig()
     rest = body_kwargs.pop("rest_length", 1.0)
+    body_kwargs.setdefault("damping", config.damping)
     body = MassSpring(n_muscles, rest_length=rest, anchor_distance=config.prestretch * rest, **body_kwargs)
     return paper_circuit(body, config, initial_phase=initial_phase)

@@ -28,8 +28,10 @@ Writes to ``--out``:
 * ``run/`` (the streamed TensorDict logs, events and final state), ``visits.csv`` and
   ``summary.json``: per system kind and seed, visit counts and durations per region, residence,
   max E, the fraction of time in A, max |w|, whether exploration stopped for good (no exit after
-  the last entry into the stable regime), the claims (d)-(f) of the reproduction with their
-  numbers, wall times and system-steps per second.
+  a last entry into the stable regime at least 100 periods, or a tenth of the run, before its
+  end), whether the mechanism works at all (no basic system locked, all four regions visited, mu
+  above 0.95 in every system, learning longer in A), the claims (d)-(f) of the reproduction with
+  their numbers, wall times and system-steps per second.
 
     python recipes/massspring_explore.py                      # small default, a few minutes
     python recipes/massspring_explore.py --periods 4000 --seeds 4
@@ -68,6 +70,7 @@ from neurobody.analysis import (  # noqa: E402
     stable_points,
 )
 from neurobody.architectures import PaperConfig  # noqa: E402
+from neurobody.architectures.paper import PRESETS  # noqa: E402
 from neurobody.blocks.constants import EPS_STABLE, PERIOD  # noqa: E402
 from neurobody.blocks.performance import PAPER_CENTERS  # noqa: E402
 from neurobody.plotting import (  # noqa: E402
@@ -92,6 +95,10 @@ RECORD = [
 KINDS = ("basic", "learning")
 #: the statistics leave out the start, before the phase monitor's first measurement
 WARMUP_PERIODS = 2.0
+#: a system is locked for good when it entered the stable regime for the last time at least this
+#: many periods (or a tenth of the run, if shorter) before the end and never left again: a visit
+#: still under way at the end is not a lock
+LOCK_PERIODS = 100.0
 #: the small default and the paper's scale (options left unset take these)
 SMALL = {
     "periods": 400.0,
@@ -129,14 +136,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         " here (about 0.3-0.4 ms per step of the 8-system batch on 2 cores: some 8-11 h for the exploration,"
         " an hour or more for Figure 8)",
     )
-    g = p.add_argument_group("readings of the paper (PaperConfig fields; default: the working configuration)")
-    g.add_argument("--printed", action="store_true", help="start from the model as printed (it does not work)")
+    g = p.add_argument_group("readings of the paper (PaperConfig fields; default: the exploring configuration)")
+    g.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default="exploring",
+        help="the configuration to start from: exploring (the default; departures that make the exploration work,"
+        " see PaperConfig.exploring), working (every printed value, the readings that make the model move),"
+        " printed (the model as printed; it does not work)",
+    )
+    g.add_argument("--printed", action="store_true", help="the same as --preset printed")
     g.add_argument("--ib-sign", type=float, help="sign of S^Ib in eq (4) (working: -1, printed: +1)")
     g.add_argument("--ed-rule", choices=("text", "printed"), help="the reading of eq (10)")
     g.add_argument("--amplitude", choices=("rms", "abs"), help="the reading of eq (6)")
     g.add_argument("--phase-definition", choices=("angle", "timing"), help="the phase read-out")
     g.add_argument("--phase-offset", type=float, help="the angle read-out's offset (rad; default pi)")
     g.add_argument("--learning-target", choices=("alpha", "drive"), help="eq (11)'s target")
+    g.add_argument("--weight-bound", type=float, help="bound on each reflex weight row's norm (inf: eq 11 as printed)")
+    g.add_argument("--weight-decay", type=float, help="pull of the reflex weights towards the homosynaptic ones (1/s)")
     g.add_argument("--prestretch", type=float, help="anchor distance in rest lengths (working: 2, printed: 1)")
     g.add_argument(
         "--variance",
@@ -165,8 +182,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def make_config(args: argparse.Namespace) -> PaperConfig:
-    """The working configuration (or the printed one) with the readings given on the command line."""
-    config = PaperConfig.printed() if args.printed else PaperConfig()
+    """The chosen preset (``--preset``, or ``--printed``) with the readings given on the command line."""
+    config = PRESETS["printed" if args.printed else args.preset]()
     fields = (
         "ib_sign",
         "ed_rule",
@@ -176,6 +193,8 @@ def make_config(args: argparse.Namespace) -> PaperConfig:
         "learning_target",
         "prestretch",
         "variance",
+        "weight_bound",
+        "weight_decay",
     )
     changes = {k: getattr(args, k) for k in fields if getattr(args, k) is not None}
     if args.dt is not None:
@@ -262,7 +281,8 @@ def analyse(run: Run, seeds: int) -> tuple[list[dict], list[list[Visit]], dict[s
         res = residence(data["phi"][b], data["mu"][b], data["time"][b])
         t_in, t_out = enters.of(b).time, exits.of(b).time
         last_in = float(t_in.max()) if len(t_in) else None
-        stopped = last_in is not None and (len(t_out) == 0 or float(t_out.max()) < last_in)
+        stable_at_end = last_in is not None and (len(t_out) == 0 or float(t_out.max()) < last_in)
+        stopped = stable_at_end and run.t - last_in >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t)
         summaries.append(
             {
                 "kind": kind,
@@ -284,6 +304,7 @@ def analyse(run: Run, seeds: int) -> tuple[list[dict], list[list[Visit]], dict[s
                 "entries": len(t_in),
                 "exits": len(t_out),
                 "last_entry_s": last_in,
+                "stable_at_end": stable_at_end,
                 "stopped_for_good": stopped,
                 "locked_fraction_of_run": (run.t - last_in) / run.t if stopped else 0.0,
             }
@@ -351,6 +372,29 @@ def claim_d(basic: dict, systems: list[dict]) -> dict:
         "A_longer_than_D": a_over_d,
         "basic_seeds_locked_for_good": locked,
         "supported": order and bc and a_over_d and not locked,
+    }
+
+
+def mechanism_works(basic: dict, systems: list[dict]) -> dict:
+    """Whether the paper's mechanism works at all (issue 8's test): no basic system locked for good,
+    the basic systems' visits reach all four regions, mu rises above 0.95 in every system, and the
+    learning systems spend more time in region A than the basic ones."""
+    counts = {x: basic["json"]["regions"][x]["count"] for x in REGIONS}
+    a_basic = [s["time_in_A_fraction"] for s in systems if s["kind"] == "basic"]
+    a_learning = [s["time_in_A_fraction"] for s in systems if s["kind"] == "learning"]
+    checks = {
+        "no_basic_system_locked": not any(s["stopped_for_good"] for s in systems if s["kind"] == "basic"),
+        "basic_visits_all_four_regions": all(c > 0 for c in counts.values()),
+        "mu_above_0.95_in_every_system": all(s["max_mu"] > 0.95 for s in systems),
+        "learning_more_time_in_A": sum(a_learning) / len(a_learning) > sum(a_basic) / len(a_basic),
+    }
+    return {
+        **checks,
+        "basic_visit_counts": counts,
+        "max_mu": [s["max_mu"] for s in systems],
+        "time_in_A_basic_mean": sum(a_basic) / len(a_basic),
+        "time_in_A_learning_mean": sum(a_learning) / len(a_learning),
+        "supported": all(checks.values()),
     }
 
 
@@ -503,7 +547,9 @@ def _thin(points: np.ndarray, values: np.ndarray, most: int = 60000) -> tuple[np
     return points[::step], values[::step]
 
 
-def plot_epochs(args: argparse.Namespace, data: dict[str, torch.Tensor], visits: list[list[Visit]], path: Path) -> int:
+def plot_epochs(
+    args: argparse.Namespace, data: dict[str, torch.Tensor], visits: list[list[Visit]], path: Path, note: str = ""
+) -> int:
     """Figure 6: a window around the first three visits of one system (at most 400 periods).
     Returns the system's index."""
     b = args.epoch_system if args.epoch_system is not None else int(np.argmax([len(v) for v in visits]))
@@ -522,19 +568,21 @@ def plot_epochs(args: argparse.Namespace, data: dict[str, torch.Tensor], visits:
         data["z"][b][sel].numpy(),
         data["phi"][b][sel].numpy(),
         path,
-        title=f"Figure 6: epochs of chaotic search, {kind} system, seed {seed}",
+        title=f"Figure 6: epochs of chaotic search, {kind} system, seed {seed}\n{note}",
     )
     return b
 
 
-def plot_maps(args: argparse.Namespace, data: dict[str, torch.Tensor], visits: list[list[Visit]], kind: str) -> None:
+def plot_maps(
+    args: argparse.Namespace, data: dict[str, torch.Tensor], visits: list[list[Visit]], kind: str, note: str = ""
+) -> None:
     """Figures 7A/D and 9 for one kind of system (all its seeds pooled)."""
     k = KINDS.index(kind)
     rows = slice(k * args.seeds, (k + 1) * args.seeds)
     pts, vals = stable_points(data["phi"][rows], data["mu"][rows], data["E"][rows])
     pts, vals = _thin(pts.numpy(), vals.numpy())
     vs = [v for per in visits[rows] for v in per]
-    tag = f"{kind} system, {args.seeds} seed(s) x {args.periods:g} periods"
+    tag = f"{kind} system, {args.seeds} seed(s) x {args.periods:g} periods\n{note}"
     plot_visits_map(
         pts, args.out / f"fig7_{kind}_points.png", colour_by="region", title=f"Figure 7: stable points, {tag}"
     )
@@ -586,10 +634,11 @@ def main(argv: list[str] | None = None) -> dict:
     run, timing = explore(args, config)
     systems, visits, data = analyse(run, args.seeds)
     kinds = pooled_kinds(visits, data, args.seeds)
-    epoch_system = plot_epochs(args, data, visits, args.out / "fig6_epochs.png")
+    note = config.departure_note()
+    epoch_system = plot_epochs(args, data, visits, args.out / "fig6_epochs.png", note)
     for kind in KINDS:
-        plot_maps(args, data, visits, kind)
-    tag = f"{args.seeds} seed(s) x {args.periods:g} periods per kind"
+        plot_maps(args, data, visits, kind, note)
+    tag = f"{args.seeds} seed(s) x {args.periods:g} periods per kind\n{note}"
     plot_region_bars(kinds["basic"]["stats"], kinds["learning"]["stats"], args.out / "fig7_region_bars.png", title=tag)
     plot_performance_histograms(
         kinds["basic"]["histogram"],
@@ -599,8 +648,9 @@ def main(argv: list[str] | None = None) -> dict:
     )
     write_visits(visits, args.seeds, args.out / "visits.csv")
     summary = {
-        "configuration": "printed" if args.printed else "working",
+        "configuration": "printed" if args.printed else args.preset,
         "config": config.summary(),
+        "departures": config.departures(),
         "periods": args.periods,
         "seeds": args.seeds,
         "every": args.every,
@@ -610,7 +660,11 @@ def main(argv: list[str] | None = None) -> dict:
         "systems": systems,
         "kinds": {k: v["json"] for k, v in kinds.items()},
         "figure6_system": epoch_system,
-        "claims": {"d": claim_d(kinds["basic"], systems), "e": claim_e(kinds["basic"], kinds["learning"], systems)},
+        "claims": {
+            "mechanism": mechanism_works(kinds["basic"], systems),
+            "d": claim_d(kinds["basic"], systems),
+            "e": claim_e(kinds["basic"], kinds["learning"], systems),
+        },
     }
     if not args.no_figure8:
         result, summary["figure8"] = figure8(args, config)
@@ -627,8 +681,10 @@ def main(argv: list[str] | None = None) -> dict:
         f"exploration: compile {timing['compile_s']:.0f} s, run {timing['wall_s']:.0f} s,"
         f" {timing['system_steps_per_s']:.0f} system-steps/s ({timing['us_per_batch_step']:.0f} us per batch step)"
     )
+    print(f"configuration: {summary['configuration']}")
     for name, claim in summary["claims"].items():
-        print(f"claim ({name}): {'supported' if claim['supported'] else 'not supported'}")
+        label = "the mechanism (issue 8's test)" if name == "mechanism" else f"claim ({name})"
+        print(f"{label}: {'supported' if claim['supported'] else 'not supported'}")
     print(f"wrote {args.out}/fig6-9 PNGs, visits.csv, summary.json")
     return summary
 

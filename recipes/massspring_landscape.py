@@ -40,6 +40,7 @@ from neurobody.analysis import (
     torus_distance,
 )
 from neurobody.architectures import PaperConfig
+from neurobody.architectures.paper import PRESETS
 from neurobody.blocks.constants import PERIOD
 from neurobody.blocks.motor import homosynaptic_weights
 from neurobody.plotting import plot_landscape, plot_poincare_vs_parameter
@@ -58,7 +59,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--xi", type=float, default=0.01, help="std of the random deviation of each grid point (rad)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dt", type=float, default=None, help="step (s); default: the configuration's (0.01)")
-    p.add_argument("--printed", action="store_true", help="the model as printed (it does not work)")
+    p.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default="exploring",
+        help="the configuration (PaperConfig presets): exploring (default), working, printed",
+    )
+    p.add_argument("--printed", action="store_true", help="the same as --preset printed (it does not work)")
     p.add_argument("--mu", type=str, default="0,0.2,0.4,0.6,0.8,0.9,0.95,0.97,0.99,1.0", help="Figure 3's mu values")
     p.add_argument("--fig3-runs", type=int, default=4, help="initial conditions per mu value")
     p.add_argument("--fig3-revolutions", type=float, default=80, help="Figure 3 run length in periods")
@@ -188,7 +195,8 @@ def run_grid(args, config: PaperConfig, dt: float) -> dict:
     plot_grid_landscape(
         land,
         args.out / "fig4_landscape.png",
-        f"{'printed' if args.printed else 'working'} model, {args.grid}x{args.grid} grid, "
+        f"{'printed' if args.printed else args.preset} configuration ({config.departure_note()}),\n"
+        f"{args.grid}x{args.grid} grid, "
         f"{args.revolutions:g} revolutions, dt={dt:g}",
     )
     return {
@@ -220,7 +228,8 @@ def run_mu_sweep(args, config: PaperConfig, dt: float) -> dict:
         mu[ev.batch[keep]].numpy(),
         ev.values[keep].numpy(),
         args.out / "fig3_poincare_mu.png",
-        title=f"Poincaré points after {args.fig3_revolutions / 2:g} periods, {per} runs per μ;"
+        title=f"{config.departure_note()}\n"
+        f"Poincaré points after {args.fig3_revolutions / 2:g} periods, {per} runs per μ;"
         f" Lyapunov exponents over the next {args.lyapunov_periods:g} periods",
         lyapunov=(mu.numpy(), lam.numpy()),
     )
@@ -242,11 +251,13 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
     new_out_folder(args.out)
-    config = PaperConfig.printed() if args.printed else PaperConfig()
+    name = "printed" if args.printed else args.preset
+    config = PRESETS[name]()
     dt = args.dt or config.dt
     summary = {
-        "configuration": "printed" if args.printed else "working",
+        "configuration": name,
         "config": config.summary(),
+        "departures": config.departures(),
         "dt": dt,
         "figure4": run_grid(args, config, dt),
         "figure3": run_mu_sweep(args, config, dt),

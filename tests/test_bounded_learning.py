@@ -40,17 +40,25 @@ def test_decay_pulls_towards_homosynaptic_weights():
     torch.testing.assert_close(decayed - plain, -0.2 * eta * (state["w"] - homosynaptic_weights(3)), rtol=1e-12, atol=0)
 
 
-def test_norm_bound_pulls_rows_back_only_above_it():
+def test_norm_bound_fades_outward_growth_and_pulls_rows_back():
     state, inputs = state_and_inputs()
     plain = ReflexPlasticity(3).derivative(state, inputs)["w"]
-    bound = 6.0
+    w = state["w"]
+    norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True)
+    bound = float(norm.median())  # some rows inside the bound, some beyond
     bounded = ReflexPlasticity(3, max_norm=bound, tau_eta=8.0).derivative(state, inputs)["w"]
-    norm = torch.linalg.vector_norm(state["w"], dim=-1, keepdim=True)
+    unit = w / norm
+    radial = (plain * unit).sum(-1, keepdim=True)
     eta = state["eta"].unsqueeze(-1)
-    expected = -eta * (norm - bound).clamp(min=0) * state["w"] / (norm * 8.0)
-    torch.testing.assert_close(bounded - plain, expected, rtol=1e-12, atol=1e-15)
-    assert bool(((norm > bound) == ((bounded - plain).abs().sum(-1, keepdim=True) > 0)).all())
-    # nothing moves while learning is off (gain 0) or eta = 0
+    expected = plain - radial.clamp(min=0) * (norm / bound).clamp(max=1) * unit
+    expected = expected - eta * (norm - bound).clamp(min=0) * unit / 8.0
+    torch.testing.assert_close(bounded, expected, rtol=1e-12, atol=1e-12)
+    # at or beyond the bound no row grows outwards
+    new_radial = (bounded * unit).sum(-1, keepdim=True)
+    assert bool((new_radial[norm >= bound] <= 1e-12).all())
+    # the tangential part of the change is untouched
+    torch.testing.assert_close(bounded - (bounded * unit).sum(-1, keepdim=True) * unit, plain - radial * unit)
+    # nothing moves while learning is off (gain 0)
     off = ReflexPlasticity(3, max_norm=bound, decay=1.0, gain=0.0).derivative(state, inputs)["w"]
     assert bool((off == 0).all())
 

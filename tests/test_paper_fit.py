@@ -25,16 +25,17 @@ def events(per_run: list[list[tuple[float, float]]], period: float = 8.0) -> Eve
 
 def test_terms_of_the_paper_figures_are_zero():
     a, b = PAPER_ATTRACTORS
-    grid = events([[a] * 20, [b] * 20, [a] * 20])
+    grid = events([[a] * 60, [b] * 60, [a] * 60])
     initial = torch.zeros(3, 2, dtype=torch.float64)
     # the in-phase run leaves (0, 0); at mu 0.9 the phases hold, at 0.96 they move a little, at 1 a lot
-    in_phase = events([[(0.0, 0.0)] * 10 + [a] * 10])
-    steady = [(1.0, -2.8)] * 20
-    weak = [(1.0 + 0.3 * (k % 2), -2.8) for k in range(20)]
-    chaos = [(-3.0 + 0.7 * k, 0.4 * k) for k in range(20)]
+    in_phase = events([[(0.0, 0.0)] * 30 + [a] * 30])
+    steady = [(1.0, -2.8)] * 60
+    weak = [(1.0 + 0.3 * (k % 2), -2.8) for k in range(60)]
+    # at mu = 1 the orbit jumps about the whole torus (a low-discrepancy sequence)
+    chaos = [(2 * math.pi * ((0.618 * k) % 1) - math.pi, 2 * math.pi * ((0.414 * k) % 1) - math.pi) for k in range(60)]
     fig3 = events([steady, weak, chaos])
     mu = torch.tensor([0.9, 0.96, 1.0], dtype=torch.float64)
-    terms = paper_terms(grid, initial, in_phase, fig3, mu, duration=160.0)
+    terms = paper_terms(grid, initial, in_phase, fig3, mu, duration=480.0)
     assert set(terms) == set(DEFAULT_WEIGHTS)
     # region A (3rd quadrant) holds none of the grid's points, as few as the least of the others
     assert all(v == pytest.approx(0.0, abs=1e-12) for v in terms.values()), terms
@@ -59,6 +60,8 @@ def test_terms_measure_what_is_wrong():
     assert terms["stable_at_0.9"] == 0.0
     assert terms["weak_chaos_at_0.96"] == pytest.approx(0.1)
     assert terms["chaos_at_1"] == pytest.approx(0.5)
+    # the frozen run visits one cell of 100 at mu = 1
+    assert terms["merged_chaos_at_1"] == pytest.approx((0.25 - 0.01) / 0.25)
     assert terms["region_A_not_least"] == pytest.approx(0.5)
 
 

@@ -31,7 +31,9 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     tiny += ["--fig8-grid", "2", "--fig8-revolutions", "3", "--fig8-learn", "2", "--fig8-steps", "1"]
     summary = explore.main(["--out", str(tmp_path / "ex")] + tiny + STEPPING)
     saved = json.loads((tmp_path / "ex" / "summary.json").read_text())
-    assert set(saved["claims"]) == {"d", "e", "f"}
+    assert set(saved["claims"]) == {"mechanism", "d", "e", "f"}
+    # the default is the exploring configuration, its departures named in the summary
+    assert saved["configuration"] == "exploring" and {"eps_coupling", "g", "damping"} <= set(saved["departures"])
     assert saved["exploration"]["steps"] == round(6 * explore.PERIOD / 0.05)
     pngs = sorted(p.name for p in (tmp_path / "ex").glob("*.png"))
     assert len(pngs) >= 4 and all(_is_png(tmp_path / "ex" / p) for p in pngs)

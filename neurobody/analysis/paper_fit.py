@@ -40,6 +40,9 @@ FIGURE3_MU = (0.9, 0.96, 1.0)
 WANDER = 0.1
 WEAK_BAND = (0.1, 0.8)
 CHAOS = 0.5
+#: The share of the 10 x 10 torus cells a merged chaotic orbit at mu = 1 visits over the measured
+#: half of a run (which holds one point per revolution).
+MERGED = 0.25
 #: Each term's weight (all terms are in rad or fractions, about 0-1 when far off).
 DEFAULT_WEIGHTS = {
     "attractors": 1.0,
@@ -48,6 +51,7 @@ DEFAULT_WEIGHTS = {
     "stable_at_0.9": 1.0,
     "weak_chaos_at_0.96": 0.5,
     "chaos_at_1": 1.0,
+    "merged_chaos_at_1": 1.0,
     "region_A_not_least": 1.0,
 }
 
@@ -75,7 +79,9 @@ def paper_terms(
         ``in_phase_stable`` (1 when the in-phase run stays within 0.3 rad of (0, 0), falling to 0
         at 0.6), ``stable_at_0.9`` (the mean wander above ``WANDER`` at mu = 0.9),
         ``weak_chaos_at_0.96`` (the distance of the wander at 0.96 from ``WEAK_BAND``),
-        ``chaos_at_1`` (the mean shortfall of the wander below ``CHAOS`` at mu = 1) and
+        ``chaos_at_1`` (the mean shortfall of the wander below ``CHAOS`` at mu = 1),
+        ``merged_chaos_at_1`` (the relative shortfall of the torus cells visited at mu = 1 below
+        ``MERGED``: the paper's single chaotic attractor "briskly wanders around phase space") and
         ``region_A_not_least`` (region A's share of the grid's Poincare points minus the
         smallest share of the other three, when positive).
     """
@@ -91,12 +97,14 @@ def paper_terms(
     in_last, _ = last_points(in_phase_events.batch, in_phase_events.values, 1, k=1)
     drift = float(torus_distance(in_last[0, -1], torch.zeros(2, dtype=torch.float64)))
     in_phase = 1.0 if drift != drift else min(1.0, max(0.0, (0.6 - drift) / 0.3))
-    step, _ = phase_wander(fig3_events.batch, fig3_events.time, fig3_events.values, len(fig3_mu), after=duration / 2)
+    step, cells = phase_wander(
+        fig3_events.batch, fig3_events.time, fig3_events.values, len(fig3_mu), after=duration / 2
+    )
     step = torch.nan_to_num(step, nan=0.0)
 
-    def at(mu: float) -> Tensor:
+    def at(mu: float, of: Tensor = step) -> Tensor:
         sel = (fig3_mu - mu).abs() < 1e-9
-        return step[sel] if bool(sel.any()) else torch.zeros(1, dtype=torch.float64)
+        return of[sel] if bool(sel.any()) else torch.zeros(1, dtype=torch.float64)
 
     weak = at(0.96)
     weak_term = (WEAK_BAND[0] - weak).clamp(min=0) + (weak - WEAK_BAND[1]).clamp(min=0)
@@ -110,6 +118,7 @@ def paper_terms(
         "stable_at_0.9": float((at(0.9) - WANDER).clamp(min=0).mean()),
         "weak_chaos_at_0.96": float(weak_term.mean()),
         "chaos_at_1": float((CHAOS - at(1.0)).clamp(min=0).mean()),
+        "merged_chaos_at_1": float(((MERGED - at(1.0, cells)) / MERGED).clamp(min=0).mean()),
         "region_A_not_least": float((share[0] - share[1:].min()).clamp(min=0)),
     }
 

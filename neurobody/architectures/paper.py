@@ -38,7 +38,17 @@ from ..blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS
 from ..body import NativeBody
 from ..circuit import Circuit
 
-__all__ = ["PaperConfig", "paper_circuit", "paper_wires"]
+__all__ = ["PaperConfig", "paper_circuit", "paper_wires", "EXPLORING_WAVES", "EXPLORING_CENTERS", "PRESETS"]
+
+#: The two stable rotating waves of the mass-spring under :meth:`PaperConfig.exploring`'s body and
+#: coupling (:func:`neurobody.analysis.lock.find_waves`: a 4 x 4 grid at mu = 0, 80 periods).
+EXPLORING_WAVES = ((1.14, -2.64), (-2.64, 1.14))
+#: The map of :meth:`PaperConfig.exploring`: Figure 5's A and D, and B and C moved straight away
+#: from their nearest wave of :data:`EXPLORING_WAVES` until each scores 0.03 there
+#: (``hills_away_from_waves(PAPER_CENTERS, PAPER_HEIGHTS, 0.4, EXPLORING_WAVES, 0.03)``, rounded).
+EXPLORING_CENTERS = ((-1.4, -1.3), (-1.18, 1.85), (1.82, -1.25), (1.8, 1.8))
+#: The bound on each reflex weight row's norm in :meth:`PaperConfig.exploring`.
+EXPLORING_WEIGHT_BOUND = 4.0
 
 
 @dataclass(frozen=True)
@@ -109,6 +119,8 @@ class PaperConfig:
     dt: float = 0.01
     #: the body's anchor distance in units of the rest length (1 = the printed geometry)
     prestretch: float | Tensor = 2.0
+    #: the muscles' damping c of eq (15), for bodies built from the configuration (float or ``[B]``)
+    damping: float | Tensor = 2.0
 
     @classmethod
     def printed(cls, **changes) -> PaperConfig:
@@ -117,9 +129,62 @@ class PaperConfig:
         it is here to show that."""
         return replace(cls(ib_sign=1.0, amplitude="abs", ed_rule="printed", dt=0.001, prestretch=1.0), **changes)
 
+    @classmethod
+    def working(cls, **changes) -> PaperConfig:
+        """The working configuration: the readings that make the printed model move (anchors at
+        twice the rest length, -Ib, eq 6 as RMS, eq 10 as the text says) with every printed
+        parameter value. It gives claims (a) and (b); its basic system locks for good into a
+        rotating wave (``docs/reproduction.md``). These are the class's defaults."""
+        return replace(cls(), **changes)
+
+    @classmethod
+    def exploring(cls, **changes) -> PaperConfig:
+        """The working configuration with the smallest departures found that make the paper's
+        exploration work on the mass-spring (the default of the mass-spring recipes).
+
+        Departures from the printed values (``docs/reproduction.md`` gives the screens that
+        found each necessary): the coupling epsilon of eq (2) 0.044 (printed 0.022), the
+        proprioceptive gain g of eq (17) 0.6 (0.1) and the muscle damping c of eq (15) 0.5 (2),
+        which make the chaos at z = 0.41 wander over the whole torus instead of staying next
+        to the waves; the map's hills B and C moved away from this model's two stable rotating
+        waves (:data:`EXPLORING_WAVES`) until each scores 0.03 there (the paper's design rule
+        for the map, :func:`~neurobody.analysis.lock.hills_away_from_waves`; printed positions
+        (-1.9, 1.5) and (1.5, -1.9)); and a bound on the reflex weights' row norm (eq 11 as
+        printed diverges with g = 0.6).
+        """
+        return replace(
+            cls(
+                eps_coupling=0.044,
+                g=0.6,
+                damping=0.5,
+                centers=EXPLORING_CENTERS,
+                weight_bound=EXPLORING_WEIGHT_BOUND,
+            ),
+            **changes,
+        )
+
     def with_(self, **changes) -> PaperConfig:
         """A copy with some fields changed."""
         return replace(self, **changes)
+
+    def departures(self) -> dict[str, dict]:
+        """The fields whose values leave the model as printed (:meth:`printed`), each with the
+        printed and the used value; per-batch tensors as lists. ``learning`` and ``fixed_mu``
+        (what a run does, not what the model is) and ``hold_pattern`` are left out."""
+        printed = PaperConfig.printed().summary()
+        mine = self.summary()
+        skip = {"learning", "fixed_mu", "hold_pattern"}
+        return {k: {"printed": printed[k], "used": v} for k, v in mine.items() if k not in skip and v != printed[k]}
+
+    def departure_note(self) -> str:
+        """:meth:`departures` in one line for figure titles: each field and the value used (the
+        map as "map moved")."""
+
+        def short(v) -> str:
+            return f"{v:g}" if isinstance(v, float) else str(v)
+
+        parts = ["map moved" if k == "centers" else f"{k} {short(d['used'])}" for k, d in self.departures().items()]
+        return "departures from the printed model: " + ", ".join(parts) if parts else "the model as printed"
 
     def summary(self) -> dict:
         """JSON-able fields (tensors as lists) for run metadata."""
@@ -232,3 +297,8 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
         constants["plasticity.mu"] = mu
     disconnected = ["cpg.I"] if config.hold_pattern else []
     return Circuit(blocks, paper_wires(config), constants=constants, disconnected=disconnected)
+
+
+#: The named configurations: ``exploring`` (the mass-spring recipes' default), ``working`` (the
+#: printed values with the readings that make the model move) and ``printed``.
+PRESETS = {"exploring": PaperConfig.exploring, "working": PaperConfig.working, "printed": PaperConfig.printed}

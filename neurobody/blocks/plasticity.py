@@ -13,9 +13,11 @@ signal (e.g. the CPG drive) into ``target``. ``gain`` (an addition, 1 in the pap
 
 Bounded learning (additions; eq 11 as printed lets the weights grow without bound): while
 learning is on, ``decay`` pulls the weights back towards the homosynaptic ones,
-``- decay eta (w - w0)``, and ``max_norm`` pulls each neuron's weight row back once its norm
-exceeds the bound, ``- eta (|w_i| - max_norm)^+ w_i / (|w_i| tau_eta)``. Both are 0 / inf by
-default (eq 11 as printed).
+``- decay eta (w - w0)``; ``max_norm`` bounds each neuron's weight row: the outward (radial)
+part of the row's change is scaled by ``1 - |w_i| / max_norm`` (nothing is left of it at the
+bound; inward and tangential changes stay), and a row beyond the bound is pulled back,
+``- eta (|w_i| - max_norm)^+ w_i / (|w_i| tau_eta)``. Both are 0 / inf by default (eq 11 as
+printed).
 """
 
 from __future__ import annotations
@@ -91,9 +93,14 @@ class ReflexPlasticity(Block):
         dw = rate.unsqueeze(-1) * centred.unsqueeze(-2)
         learning = (self.gain * eta).unsqueeze(-1)
         dw = dw - self.decay.unsqueeze(-1) * learning * (w - self.w0)
-        norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True)
-        excess = (norm - self.max_norm.unsqueeze(-1)).clamp(min=0)
-        dw = dw - learning * excess * w / (norm.clamp(min=1e-12) * self.tau_eta.unsqueeze(-1))
+        # the norm bound: a row's outward growth fades to nothing at the bound, and a row beyond it
+        # (a step's overshoot) is pulled back within tau_eta
+        norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True).clamp(min=1e-12)
+        bound = self.max_norm.unsqueeze(-1)
+        radial = (dw * w).sum(dim=-1, keepdim=True) / norm
+        fade = (norm / bound).clamp(max=1.0)
+        dw = dw - radial.clamp(min=0) * fade * w / norm
+        dw = dw - learning * (norm - bound).clamp(min=0) * w / (norm * self.tau_eta.unsqueeze(-1))
         return {
             "w": dw,
             "eta": lowpass(eta, heaviside(self.eps_stable - inputs["mu"]), self.tau_eta),
