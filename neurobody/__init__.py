@@ -5,7 +5,11 @@ from .body import BODY_INPUT, BODY_OUTPUTS, ExternalBody, NativeBody
 from .circuit import Circuit, PortRef, WiringError
 from .integrators import INTEGRATORS, euler_step, get_integrator, rk4_step
 
+#: the package version (pyproject.toml reads it; saved in every run's meta)
+__version__ = "0.1.0"
+
 __all__ = [
+    "__version__",
     "Block",
     "Event",
     "Port",

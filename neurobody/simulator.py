@@ -12,6 +12,7 @@ due, collects events, checks that the state is finite, updates the progress bar,
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Iterable
@@ -25,9 +26,10 @@ from tqdm.auto import tqdm
 
 from .block import Event
 from .body import BODY_INPUT, ExternalBody, HeldBody
-from .circuit import Circuit, PortRef
+from .circuit import Circuit, PortRef, batch_of
 from .integrators import get_integrator
 from .recording import Recorder, Run, largest_divisor_at_most, n_samples
+from .versioning import RunMismatchError, circuit_hash, differences
 
 __all__ = ["Simulator", "SimulationError"]
 
@@ -283,43 +285,105 @@ class Simulator:
     ) -> Run:
         """Run every system of ``state`` for ``duration`` seconds from time ``t0``.
 
-        With ``out_dir`` the samples stream to memory-mapped files there, events and state are
-        saved every ``checkpoint_seconds`` and at the end; :meth:`Run.load` reads the folder
-        back, and ``run(loaded.state, more, t0=loaded.t, out_dir=new)`` resumes it.
+        With ``out_dir`` the samples stream to memory-mapped files there, and a checkpoint (the
+        state, the events and how far the run got) is saved right after the first sample, every
+        ``checkpoint_seconds``, at the end, and when the run stops early; :meth:`Run.load` reads
+        the folder back at its last checkpoint, :meth:`resume` continues an incomplete one in
+        place, and ``run(loaded.state, more, t0=loaded.t, out_dir=new)`` extends a complete one.
 
         Raises:
             SimulationError: a NaN or Inf appeared; the message names the block, state key and
                 batch elements, and what was recorded until then is kept (``error.run``).
+            ValueError: a bad duration, time or state (not one floating dtype and device, or a
+                batch that does not match the parameters).
         """
         if not (duration >= 0 and math.isfinite(duration)):
             raise ValueError(f"duration must be >= 0, got {duration}")
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 must be finite, got {t0}")
         steps = self.steps_of(duration)
-        batch = int(state.batch_size[0])
+        yc, yd = self._prepare(state)
+        widths = self._event_widths(yc, yd, t0)
+        info = self._configuration(yc, t0, duration) | (meta or {})
+        recorder = Recorder(out_dir, batch_of(yc), n_samples(steps, self.every), self._shapes, widths, yc.dtype, info)
+        recorder.sample(t0, self._read(yc, yd))
+        recorder.flush(self.circuit.to_tensordict(yc, yd), t0, 0, False)
+        return self._stream(recorder, yc, yd, t0, steps, 0, progress)
+
+    def resume(self, path: str | Path, progress: bool | None = None, allow_mismatch: bool = False) -> Run:
+        """Continue the incomplete run in folder ``path`` from its last checkpoint, in place, to the
+        duration it was started with; on CPU the result is bit for bit the run that was never
+        interrupted. A complete run is returned as it is.
+
+        Raises:
+            RunMismatchError: the run was made by another circuit (structure or parameters),
+                configuration, dtype, batch or version of neurobody or torch; the message lists
+                each difference (``allow_mismatch=True`` continues anyway).
+            RunFolderError: ``path`` is not a run folder, or a file is truncated or corrupted.
+        """
+        if self.body is not None:
+            raise ValueError("a co-simulated run cannot be resumed: the external body's state is not saved")
+        saved = Run.load(path, allow_mismatch=allow_mismatch)
+        if saved.complete:
+            return saved
+        yc, yd = self._prepare(saved.state)
+        t0, duration = saved.meta["t0"], saved.meta["duration"]
+        current = self._configuration(yc, t0, duration) | {"events": self._event_widths(yc, yd, t0)}
+        found = differences(saved.meta, current, current)
+        if found and not allow_mismatch:
+            raise RunMismatchError(
+                f"{path} was not made by this simulator ({'; '.join(found)}); allow_mismatch=True continues anyway"
+            )
+        recorder = Recorder.reopen(path)
+        return self._stream(recorder, yc, yd, t0, self.steps_of(duration), saved.steps, progress)
+
+    def _prepare(self, state: TensorDict) -> tuple[Tensor, Tensor]:
+        """Check a state against the circuit and pack it; the circuit's parameters move to the
+        state's dtype and device."""
+        if not isinstance(state, TensorDict) or state.batch_dims != 1:
+            raise ValueError(f"the state must be a TensorDict of batch size [B], got {type(state).__name__}")
+        leaves = dict(state.items(include_nested=True, leaves_only=True))
+        kinds = {(v.dtype, v.device) for v in leaves.values()}
+        if len(kinds) > 1 or not all(v.is_floating_point() for v in leaves.values()):
+            listing = ", ".join(
+                f"{'.'.join((k,) if isinstance(k, str) else k)}: {v.dtype} on {v.device}" for k, v in leaves.items()
+            )
+            raise ValueError(f"the state must be of one floating dtype on one device, got {listing}")
         yc, yd = self.circuit.pack(state)
         self.circuit.to(dtype=yc.dtype, device=yc.device)
-        self.circuit.check_batch(batch)
+        self.circuit.check_batch(batch_of(yc))
         self.circuit.check_shapes(yc, yd)
-        widths = self._event_widths(yc, yd, t0)
-        info = {
+        return yc, yd
+
+    def _configuration(self, yc: Tensor, t0: float, duration: float) -> dict:
+        """What a run's meta records of the simulator, the circuit and the state; resuming
+        compares all of it."""
+        return {
             "dt": self.dt,
             "method": self.method,
             "every": self.every,
             "chunk": self.chunk,
             "compile": str(self.compile),
             "loop": self.loop,
+            "event_slots": self.event_slots,
             "t0": t0,
             "duration": duration,
+            "batch": batch_of(yc),
             "dtype": str(yc.dtype),
             "record": [str(k) for k in self.record_keys],
             "circuit": self.circuit.describe(),
+            "circuit_hash": circuit_hash(self.circuit),
             "torch": torch.__version__,
             "scheme": self._scheme(),
-        } | (meta or {})
-        recorder = Recorder(out_dir, batch, n_samples(steps, self.every), self._shapes, widths, yc.dtype, info)
-        recorder.sample(t0, self._read(yc, yd))
-        done, last_save = 0, time.monotonic()
-        bar = tqdm(total=steps, unit="step", disable=not (self.progress if progress is None else progress))
-        complete = False
+        }
+
+    def _stream(self, recorder: Recorder, yc: Tensor, yd: Tensor, t0: float, steps: int, done: int, progress) -> Run:
+        """Step from step ``done`` to ``steps`` (times ``t0 + i dt``, chunks aligned from step 0, so
+        a resumed run takes the same chunks), sampling, logging events and saving checkpoints."""
+        last_save = time.monotonic()
+        bar = tqdm(
+            total=steps, initial=done, unit="step", disable=not (self.progress if progress is None else progress)
+        )
         try:
             while done < steps:
                 n = min(self.chunk, steps - done)
@@ -344,12 +408,16 @@ class Simulator:
                 if recorder.path is not None and time.monotonic() - last_save > self.checkpoint_seconds:
                     recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
                     last_save = time.monotonic()
-            complete = True
+        except BaseException:
+            # an interruption or error: keep what was recorded and the last finite state; if this
+            # save fails too (a full disk), the folder keeps its last checkpoint and the first
+            # error is the one to report
+            if recorder.path is not None:
+                with contextlib.suppress(OSError):
+                    recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
+            raise
         finally:
             bar.close()
-            if not complete and recorder.path is not None:
-                # an interruption or error: keep what was recorded and the last finite state
-                recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
         return recorder.result(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, True)
 
     def _scheme(self) -> str:
