@@ -63,6 +63,15 @@ class Event:
     values: Tensor
 
 
+def _float64(value: float | Tensor, what: str) -> Tensor:
+    """``value`` as a float64 tensor (whatever torch's default: a float32 round trip would perturb
+    the paper's constants), or a ``ValueError`` naming ``what``."""
+    try:
+        return torch.as_tensor(value, dtype=torch.float64)
+    except (TypeError, ValueError, RuntimeError):
+        raise ValueError(f"{what} must be a real number or tensor, got {value!r}") from None
+
+
 def heaviside(x: Tensor) -> Tensor:
     """H(x) = 1 for x > 0, else 0, in the dtype of ``x``."""
     return (x > 0).to(x.dtype)
@@ -75,9 +84,14 @@ def as_parameter(value: float | Tensor, name: str, units: int | None = None) -> 
     batch element); ``[B, units]`` stays (one value per unit and batch element); ``[units]`` is
     not accepted because it is ambiguous with ``[B]``: pass ``[1, units]`` for per-unit values
     shared by the batch. The batch size is checked against the state when a circuit starts.
+
+    Raises:
+        ValueError: the value is not a real number or tensor, holds NaN or an infinity, or has
+            another shape.
     """
-    # float64 whatever torch's default: a float32 round trip would perturb the paper's constants.
-    t = torch.as_tensor(value, dtype=torch.float64)
+    t = _float64(value, f"parameter {name!r}")
+    if not bool(torch.isfinite(t).all()):
+        raise ValueError(f"parameter {name!r} must be finite, got {_show(t)}")
     if t.dim() == 0:
         return t
     if t.dim() == 1:
@@ -168,11 +182,20 @@ class Block(nn.Module):
         return f"state=({s}), inputs=({i}), outputs=({o})"
 
 
+def _show(t: Tensor) -> str:
+    """A parameter's value for an error message (a long tensor by its bad entries)."""
+    if t.numel() <= 8:
+        return str(t.tolist())
+    bad = t[~(torch.isfinite(t) & (t > 0))]
+    return f"a tensor of shape {tuple(t.shape)} holding {bad[:4].tolist()}"
+
+
 def check_positive(**values: float | Tensor) -> None:
-    """Raise ``ValueError`` naming the first value that is not strictly positive."""
+    """Raise ``ValueError`` naming the first value that is not strictly positive (NaN included)."""
     for name, v in values.items():
-        if bool(torch.any(torch.as_tensor(v) <= 0)):
-            raise ValueError(f"{name} must be > 0, got {v if not torch.is_tensor(v) else v.tolist()}")
+        t = _float64(v, name)
+        if not bool(torch.all(t > 0)):
+            raise ValueError(f"{name} must be > 0, got {_show(t) if torch.is_tensor(v) else v!r}")
 
 
 def register_parameters(block: Block, units: int | None, **values: float | Tensor) -> None:

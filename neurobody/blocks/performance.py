@@ -75,6 +75,8 @@ class LandscapePerformance(Block):
             )
         if h.shape != (c.shape[0],):
             raise ValueError(f"heights must give one value per center ({c.shape[0]}), got shape {tuple(h.shape)}")
+        if not (bool(torch.isfinite(c).all()) and bool(torch.isfinite(h).all())):
+            raise ValueError(f"centers and heights must be finite, got {c.tolist()} and {h.tolist()}")
         check_positive(variance=variance, tau_e=tau_e)
         k, d = c.shape
         # a leading batch dimension of 1: shared by the batch, and not mistaken for a batch size
