@@ -63,7 +63,7 @@ class Simulator:
             chunk with more events is stepped again unrolled, so none is lost.
         event_slots: events of one kind a system can have in one looped chunk.
         progress: show a progress bar.
-        checkpoint_seconds: how often a streamed run saves its state and events.
+        checkpoint_seconds: how often a streamed run saves a checkpoint (0: after every chunk).
         body: an :class:`~neurobody.body.ExternalBody` to co-simulate (explicit scheme): before
             each control step its outputs are written into the circuit's
             :class:`~neurobody.body.HeldBody` block ``body_block`` and held while the circuit
@@ -95,6 +95,8 @@ class Simulator:
             raise ValueError(f"dt must be > 0, got {dt}")
         if int(every) < 1 or int(chunk) < 1:
             raise ValueError(f"every and chunk must be >= 1, got every={every}, chunk={chunk}")
+        if not checkpoint_seconds >= 0:
+            raise ValueError(f"checkpoint_seconds must be >= 0, got {checkpoint_seconds}")
         if int(event_slots) < 1:
             raise ValueError(f"event_slots must be >= 1, got {event_slots}")
         self.circuit = circuit
@@ -405,7 +407,7 @@ class Simulator:
                     # the unrolled chunk reads eagerly: one compiled graph per chunk is enough
                     recorder.sample(t0 + done * self.dt, samples if samples is not None else self._read(yc, yd))
                 bar.update(n)
-                if recorder.path is not None and time.monotonic() - last_save > self.checkpoint_seconds:
+                if recorder.path is not None and time.monotonic() - last_save >= self.checkpoint_seconds:
                     recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
                     last_save = time.monotonic()
         except BaseException:
