@@ -195,7 +195,8 @@ def check_positive(**values: float | Tensor) -> None:
     for name, v in values.items():
         t = _float64(v, name)
         if not bool(torch.all(t > 0)):
-            raise ValueError(f"{name} must be > 0, got {_show(t) if torch.is_tensor(v) else v!r}")
+            shown = _show(t) if torch.is_tensor(v) else repr(v)
+            raise ValueError(f"{name} must be > 0, got {shown}")
 
 
 def register_parameters(block: Block, units: int | None, **values: float | Tensor) -> None:

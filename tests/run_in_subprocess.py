@@ -27,7 +27,7 @@ from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter, Oscillator
 
 #: the crash test's run: steps, sampled every EVERY, in chunks of CHUNK, a checkpoint after each chunk
-STEPS, EVERY, CHUNK, DT = 400, 7, 20, 0.05
+STEPS, EVERY, CHUNK, DT = 400, 10, 5, 0.05
 
 
 def crash_simulator(checkpoint_seconds: float = 0.0) -> Simulator:
