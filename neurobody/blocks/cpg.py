@@ -117,7 +117,10 @@ def limit_cycle(
                 break
         x, y = xn, yn
     else:
-        raise ValueError(f"no oscillation found within {_SEARCH:g} tau after the transient (z={z}, a={a}, b={b})")
+        raise ValueError(
+            f"no oscillation found within {_SEARCH:g} tau after the transient"
+            f" (z={z}, a={a}, b={b}, c={c}, delta={delta}, x_t={x_t}, y_t={y_t})"
+        )
     period = crossings[1][0] - crossings[0][0]
     _, frac, x, y = crossings[1]
     x, y = step(x, y, frac * dt)
