@@ -102,7 +102,7 @@ def read_meta(path: Path) -> dict:
     """The meta of the run folder ``path``, checked for the keys every run has."""
     file = path / "meta.json"
     if not path.is_dir():
-        raise RunFolderError(f"{path} is not a run folder: no such folder")
+        raise RunFolderError(f"{path} is not a run folder: {'not a folder' if path.exists() else 'no such folder'}")
     if not file.is_file():
         raise RunFolderError(f"{path} is not a run folder: it has no meta.json")
     try:
@@ -352,6 +352,9 @@ class Recorder:
         self.meta = meta
         self._checkpoint += 1
         self._remove_other_states()
+        # mapped anew, so that the pages written so far leave the process: its resident memory
+        # stays flat however long the run (they stay in the page cache, for the kernel to evict)
+        self.records = TensorDict.load_memmap(self.path / "records")
 
     def _remove_other_states(self) -> None:
         """Remove state folders the meta does not name (older checkpoints, or one whose meta was
