@@ -603,6 +603,7 @@ def main(argv: list[str] | None = None) -> dict:
         "config": config.summary(),
         "periods": args.periods,
         "seeds": args.seeds,
+        "seed": args.seed,
         "every": args.every,
         "warmup_periods": WARMUP_PERIODS,
         "initial_phases": random_phases(args.seeds, args.seed).tolist(),

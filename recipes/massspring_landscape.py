@@ -248,6 +248,7 @@ def main(argv: list[str] | None = None) -> dict:
         "configuration": "printed" if args.printed else "working",
         "config": config.summary(),
         "dt": dt,
+        "seed": args.seed,
         "figure4": run_grid(args, config, dt),
         "figure3": run_mu_sweep(args, config, dt),
         "paper": {"attractors": [[-2.87, 1.09], [1.09, -2.87]], "saddle": [2.2, 2.2]},

@@ -36,12 +36,16 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     pngs = sorted(p.name for p in (tmp_path / "ex").glob("*.png"))
     assert len(pngs) >= 4 and all(_is_png(tmp_path / "ex" / p) for p in pngs)
     assert summary["claims"].keys() == saved["claims"].keys()
+    assert saved["seed"] == 0  # the seed of the initial phases, so the run can be made again
 
 
 def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
     landscape = recipe("massspring_landscape")
     tiny = ["--grid", "2", "--revolutions", "3", "--mu", "0,1", "--fig3-runs", "1", "--fig3-revolutions", "3"]
-    summary = landscape.main(["--out", str(tmp_path / "land"), "--lyapunov-periods", "2"] + tiny + STEPPING)
+    summary = landscape.main(
+        ["--out", str(tmp_path / "land"), "--lyapunov-periods", "2", "--seed", "3"] + tiny + STEPPING
+    )
+    assert summary["seed"] == 3
     lam = summary["figure3"]["lyapunov_per_s"]
     assert set(lam) == {"0", "1"} and all(math.isfinite(v) for vs in lam.values() for v in vs)
     assert _is_png(tmp_path / "land" / "fig3_poincare_mu.png") and _is_png(tmp_path / "land" / "fig4_landscape.png")
