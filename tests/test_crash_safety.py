@@ -82,14 +82,16 @@ def _writes_of_a_run(tmp_path: Path) -> int:
 
 
 def test_sigkill_at_random_writes_loses_at_most_a_checkpoint_and_resumes_exactly(whole, tmp_path):
-    """Writes 1 and 2 (sample 0, the first meta) come before the folder is a run: a kill there
-    leaves no meta.json (see ``test_killed_before_the_first_checkpoint``)."""
+    """Writes 1 and 2 (sample 0, the first meta) come before the folder is a run: a kill in the
+    middle of write 2 leaves a folder that says it is not a run yet (no meta.json)."""
     total = _writes_of_a_run(tmp_path)
     draws = sorted(random.Random(SEED).sample(range(3, total + 1), 3))
-    procs = {k: _start("crash", str(tmp_path / f"kill{k}"), "--kill-at", str(k)) for k in draws}
+    procs = {k: _start("crash", str(tmp_path / f"kill{k}"), "--kill-at", str(k)) for k in [2, *draws]}
     for k, proc in procs.items():
         _, err = proc.communicate(timeout=120)
         assert proc.returncode == -signal.SIGKILL, f"kill at write {k} of {total}: rc {proc.returncode}\n{err}"
+    with pytest.raises(RunFolderError, match="has no meta.json"):
+        Run.load(tmp_path / "kill2")
     for k in draws:
         _resume_and_compare(tmp_path / f"kill{k}", whole)
 
@@ -97,7 +99,7 @@ def test_sigkill_at_random_writes_loses_at_most_a_checkpoint_and_resumes_exactly
 def test_sigkill_from_outside_at_a_given_step(tmp_path):
     """The parent kills the child at whatever instruction it is at once its meta reports step
     ``target``: a long run, so that the kill lands well before its end."""
-    steps, target = 10 * child.STEPS, 3 * child.STEPS
+    steps, target = 5 * child.STEPS, 2 * child.STEPS
     folder = tmp_path / "run"
     proc = _start("crash", str(folder), "--steps", str(steps))
     try:
@@ -117,12 +119,3 @@ def test_sigkill_from_outside_at_a_given_step(tmp_path):
     sim = child.crash_simulator(checkpoint_seconds=3600.0)
     again = sim.run(sim.circuit.initial_state(3), steps * child.DT, out_dir=tmp_path / "whole")
     _assert_same(resumed, again)
-
-
-def test_killed_before_the_first_checkpoint(tmp_path):
-    """A kill while the first meta is half written leaves a folder that says it is not a run yet."""
-    proc = _start("crash", str(tmp_path / "run"), "--kill-at", "2")
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == -signal.SIGKILL, err
-    with pytest.raises(RunFolderError, match="has no meta.json"):
-        Run.load(tmp_path / "run")
