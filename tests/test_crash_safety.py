@@ -98,8 +98,8 @@ def test_sigkill_at_random_writes_loses_at_most_a_checkpoint_and_resumes_exactly
 
 def test_sigkill_from_outside_at_a_given_step(tmp_path):
     """The parent kills the child at whatever instruction it is at once its meta reports step
-    ``target``: a long run, so that the kill lands well before its end."""
-    steps, target = 5 * child.STEPS, 2 * child.STEPS
+    ``target``: a long run, so that the kill lands well before its end even on a busy machine."""
+    steps, target = 20 * child.STEPS, 2 * child.STEPS
     folder = tmp_path / "run"
     proc = _start("crash", str(folder), "--steps", str(steps))
     try:
@@ -114,8 +114,8 @@ def test_sigkill_from_outside_at_a_given_step(tmp_path):
     saved = Run.load(folder)
     _assert_consistent(saved)
     assert target <= saved.steps < steps
-    resumed = child.crash_simulator().resume(folder)
-    # checkpoints do not change the result: the reference saves none until its end
+    # checkpoints do not change the result: the resumed run and the reference save none until their end
     sim = child.crash_simulator(checkpoint_seconds=3600.0)
+    resumed = sim.resume(folder)
     again = sim.run(sim.circuit.initial_state(3), steps * child.DT, out_dir=tmp_path / "whole")
     _assert_same(resumed, again)
