@@ -653,6 +653,7 @@ def main(argv: list[str] | None = None) -> dict:
         "departures": config.departures(),
         "periods": args.periods,
         "seeds": args.seeds,
+        "seed": args.seed,
         "every": args.every,
         "warmup_periods": WARMUP_PERIODS,
         "initial_phases": random_phases(args.seeds, args.seed).tolist(),

@@ -259,6 +259,7 @@ def main(argv: list[str] | None = None) -> dict:
         "config": config.summary(),
         "departures": config.departures(),
         "dt": dt,
+        "seed": args.seed,
         "figure4": run_grid(args, config, dt),
         "figure3": run_mu_sweep(args, config, dt),
         "paper": {"attractors": [[-2.87, 1.09], [1.09, -2.87]], "saddle": [2.2, 2.2]},
