@@ -70,7 +70,7 @@ from neurobody.analysis import (  # noqa: E402
     stable_points,
 )
 from neurobody.architectures import PaperConfig  # noqa: E402
-from neurobody.architectures.paper import PRESETS  # noqa: E402
+from neurobody.architectures.paper import PRESETS, with_settings  # noqa: E402
 from neurobody.blocks.constants import EPS_STABLE, PERIOD  # noqa: E402
 from neurobody.blocks.performance import PAPER_CENTERS  # noqa: E402
 from neurobody.plotting import (  # noqa: E402
@@ -146,6 +146,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         " printed (the model as printed; it does not work)",
     )
     g.add_argument("--printed", action="store_true", help="the same as --preset printed")
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=JSON",
+        help="set any PaperConfig field, e.g. --set g=0.1 --set 'centers=[[-1.4,-1.3],[-1.9,1.5],[1.5,-1.9],[1.8,1.8]]'"
+        " (repeatable; applied after the preset and before the options below)",
+    )
     g.add_argument("--ib-sign", type=float, help="sign of S^Ib in eq (4) (working: -1, printed: +1)")
     g.add_argument("--ed-rule", choices=("text", "printed"), help="the reading of eq (10)")
     g.add_argument("--amplitude", choices=("rms", "abs"), help="the reading of eq (6)")
@@ -183,7 +191,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def make_config(args: argparse.Namespace) -> PaperConfig:
     """The chosen preset (``--preset``, or ``--printed``) with the readings given on the command line."""
-    config = PRESETS["printed" if args.printed else args.preset]()
+    config = with_settings(PRESETS["printed" if args.printed else args.preset](), args.set)
     fields = (
         "ib_sign",
         "ed_rule",

@@ -40,7 +40,7 @@ from neurobody.analysis import (
     torus_distance,
 )
 from neurobody.architectures import PaperConfig
-from neurobody.architectures.paper import PRESETS
+from neurobody.architectures.paper import PRESETS, with_settings
 from neurobody.blocks.constants import PERIOD
 from neurobody.blocks.motor import homosynaptic_weights
 from neurobody.plotting import plot_landscape, plot_poincare_vs_parameter
@@ -66,6 +66,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="the configuration (PaperConfig presets): exploring (default), working, printed",
     )
     p.add_argument("--printed", action="store_true", help="the same as --preset printed (it does not work)")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=JSON", help="set any PaperConfig field (repeatable)"
+    )
     p.add_argument("--mu", type=str, default="0,0.2,0.4,0.6,0.8,0.9,0.95,0.97,0.99,1.0", help="Figure 3's mu values")
     p.add_argument("--fig3-runs", type=int, default=4, help="initial conditions per mu value")
     p.add_argument("--fig3-revolutions", type=float, default=80, help="Figure 3 run length in periods")
@@ -252,7 +255,7 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(args.threads)
     new_out_folder(args.out)
     name = "printed" if args.printed else args.preset
-    config = PRESETS[name]()
+    config = with_settings(PRESETS[name](), args.set)
     dt = args.dt or config.dt
     summary = {
         "configuration": name,

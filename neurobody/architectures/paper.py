@@ -14,8 +14,9 @@ The paper is under-specified or fails as printed in places; every reading is a f
 
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 
 import torch
 from torch import Tensor
@@ -38,7 +39,15 @@ from ..blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS
 from ..body import NativeBody
 from ..circuit import Circuit
 
-__all__ = ["PaperConfig", "paper_circuit", "paper_wires", "EXPLORING_WAVES", "EXPLORING_CENTERS", "PRESETS"]
+__all__ = [
+    "PaperConfig",
+    "paper_circuit",
+    "paper_wires",
+    "EXPLORING_WAVES",
+    "EXPLORING_CENTERS",
+    "PRESETS",
+    "with_settings",
+]
 
 #: The two stable rotating waves of the mass-spring under :meth:`PaperConfig.exploring`'s body and
 #: coupling (:func:`neurobody.analysis.lock.find_waves`: a 4 x 4 grid at mu = 0, 80 periods).
@@ -302,3 +311,30 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
 #: The named configurations: ``exploring`` (the mass-spring recipes' default), ``working`` (the
 #: printed values with the readings that make the model move) and ``printed``.
 PRESETS = {"exploring": PaperConfig.exploring, "working": PaperConfig.working, "printed": PaperConfig.printed}
+
+
+def with_settings(config: PaperConfig, settings: list[str]) -> PaperConfig:
+    """``config`` with ``FIELD=JSON`` settings applied (the recipes' ``--set``), e.g. ``g=0.1`` or
+    ``centers=[[-1.4,-1.3],[-1.9,1.5],[1.5,-1.9],[1.8,1.8]]`` (lists become tuples).
+
+    Raises:
+        ValueError: a setting without ``=``, an unknown field or a value that is not JSON.
+    """
+    known = {f.name for f in fields(PaperConfig)}
+    changes = {}
+    for item in settings:
+        name, sep, text = item.partition("=")
+        if not sep:
+            raise ValueError(f"a setting must read FIELD=JSON, got {item!r}")
+        if name not in known:
+            raise ValueError(f"PaperConfig has no field {name!r}; fields: {', '.join(sorted(known))}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"the value of {name} is not JSON: {text!r} ({err})") from None
+
+        def tuples(v):
+            return tuple(tuples(x) for x in v) if isinstance(v, list) else v
+
+        changes[name] = tuples(value)
+    return config.with_(**changes)
