@@ -160,7 +160,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     g.add_argument("--phase-definition", choices=("angle", "timing"), help="the phase read-out")
     g.add_argument("--phase-offset", type=float, help="the angle read-out's offset (rad; default pi)")
     g.add_argument("--learning-target", choices=("alpha", "drive"), help="eq (11)'s target")
-    g.add_argument("--weight-bound", type=float, help="bound on each reflex weight row's norm (inf: eq 11 as printed)")
+    g.add_argument(
+        "--weight-bound",
+        help="bound on each reflex weight row's norm (none: eq 11 as printed; exploring preset: 4)",
+    )
     g.add_argument("--weight-decay", type=float, help="pull of the reflex weights towards the homosynaptic ones (1/s)")
     g.add_argument("--prestretch", type=float, help="anchor distance in rest lengths (working: 2, printed: 1)")
     g.add_argument(
@@ -201,10 +204,11 @@ def make_config(args: argparse.Namespace) -> PaperConfig:
         "learning_target",
         "prestretch",
         "variance",
-        "weight_bound",
         "weight_decay",
     )
     changes = {k: getattr(args, k) for k in fields if getattr(args, k) is not None}
+    if args.weight_bound is not None:
+        changes["weight_bound"] = None if args.weight_bound.lower() in ("none", "inf") else float(args.weight_bound)
     if args.dt is not None:
         changes["dt"] = args.dt
     return config.with_(**changes)

@@ -1,8 +1,6 @@
 """Bounded reflex learning (additions to eq 11): the decay towards the homosynaptic weights and
 the bound on each weight row's norm, against their equations."""
 
-import math
-
 import pytest
 import torch
 
@@ -68,4 +66,4 @@ def test_bounds_reject_bad_values():
         ReflexPlasticity(3, decay=-1.0)
     with pytest.raises(ValueError, match="max_norm"):
         ReflexPlasticity(3, max_norm=0.0)
-    assert math.isinf(float(ReflexPlasticity(3).max_norm))
+    assert not ReflexPlasticity(3).bounded

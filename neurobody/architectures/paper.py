@@ -109,7 +109,7 @@ class PaperConfig:
     #: bounded learning (additions; eq 11 as printed is unbounded): the pull towards the
     #: homosynaptic weights (1/s) and the bound on each weight row's norm, while learning is on
     weight_decay: float | Tensor = 0.0
-    weight_bound: float | Tensor = math.inf
+    weight_bound: float | Tensor | None = None
     phase_definition: str = "angle"
     phase_offset: float | Tensor = math.pi
     performance: str = "landscape"

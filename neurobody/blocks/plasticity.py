@@ -16,7 +16,7 @@ learning is on, ``decay`` pulls the weights back towards the homosynaptic ones,
 ``- decay eta (w - w0)``; ``max_norm`` bounds each neuron's weight row: the outward (radial)
 part of the row's change is scaled by ``1 - |w_i| / max_norm`` (nothing is left of it at the
 bound; inward and tangential changes stay), and a row beyond the bound is pulled back,
-``- eta (|w_i| - max_norm)^+ w_i / (|w_i| tau_eta)``. Both are 0 / inf by default (eq 11 as
+``- eta (|w_i| - max_norm)^+ w_i / (|w_i| tau_eta)``. Both are off by default (eq 11 as
 printed).
 """
 
@@ -44,7 +44,7 @@ class ReflexPlasticity(Block):
         eps_stable: the stability threshold ``epsilon`` (> 0).
         gain: multiplies ``dw/dt`` (float, ``[B]`` or ``[B, n]`` per neuron; 0 freezes the weights).
         decay: the pull towards the homosynaptic weights (>= 0, 1/s; float or ``[B]``).
-        max_norm: the bound on each neuron's weight-row norm (> 0; ``inf``: none; float or ``[B]``).
+        max_norm: the bound on each neuron's weight-row norm (> 0, float or ``[B]``; ``None``: none).
 
     ``tau_h``, ``tau_eta``, ``eps_stable``, ``decay`` and ``max_norm`` may be floats or ``[B]`` tensors.
 
@@ -63,16 +63,21 @@ class ReflexPlasticity(Block):
         eps_stable: float | Tensor = EPS_STABLE,
         gain: float | Tensor = 1.0,
         decay: float | Tensor = 0.0,
-        max_norm: float | Tensor = float("inf"),
+        max_norm: float | Tensor | None = None,
     ) -> None:
         super().__init__()
         check_count(n=n)
-        check_positive(tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable, max_norm=max_norm)
+        check_positive(tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
+        if max_norm is not None:
+            check_positive(max_norm=max_norm)
         if bool(torch.any(torch.as_tensor(decay) < 0)):
             raise ValueError(f"decay must be >= 0, got {decay}")
         self.n = n
         register_parameters(self, None, tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
-        register_parameters(self, None, decay=decay, max_norm=max_norm)
+        register_parameters(self, None, decay=decay)
+        self.bounded = max_norm is not None
+        if self.bounded:
+            register_parameters(self, None, max_norm=max_norm)
         register_parameters(self, n, gain=gain)
         self.register_buffer("w0", homosynaptic_weights(n)[None], persistent=False)
         self.state_ports = (
@@ -93,20 +98,23 @@ class ReflexPlasticity(Block):
         dw = rate.unsqueeze(-1) * centred.unsqueeze(-2)
         learning = (self.gain * eta).unsqueeze(-1)
         dw = dw - self.decay.unsqueeze(-1) * learning * (w - self.w0)
-        # the norm bound: a row's outward growth fades to nothing at the bound, and a row beyond it
-        # (a step's overshoot) is pulled back within tau_eta
-        norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True).clamp(min=1e-12)
-        bound = self.max_norm.unsqueeze(-1)
-        radial = (dw * w).sum(dim=-1, keepdim=True) / norm
-        fade = (norm / bound).clamp(max=1.0)
-        dw = dw - radial.clamp(min=0) * fade * w / norm
-        dw = dw - learning * (norm - bound).clamp(min=0) * w / (norm * self.tau_eta.unsqueeze(-1))
+        if self.bounded:
+            dw = self._bound(w, dw, learning)
         return {
             "w": dw,
             "eta": lowpass(eta, heaviside(self.eps_stable - inputs["mu"]), self.tau_eta),
             "target_mean": lowpass(state["target_mean"], target, self.tau_h),
             "afferent_mean": lowpass(state["afferent_mean"], afferents, self.tau_h),
         }
+
+    def _bound(self, w: Tensor, dw: Tensor, learning: Tensor) -> Tensor:
+        """The norm bound: a row's outward growth fades to nothing at the bound, and a row beyond
+        it (a step's overshoot) is pulled back within ``tau_eta``."""
+        norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True).clamp(min=1e-12)
+        bound = self.max_norm.unsqueeze(-1)
+        radial = (dw * w).sum(dim=-1, keepdim=True) / norm
+        dw = dw - radial.clamp(min=0) * (norm / bound).clamp(max=1.0) * w / norm
+        return dw - learning * (norm - bound).clamp(min=0) * w / (norm * self.tau_eta.unsqueeze(-1))
 
     def state_output(self, state: TensorMap) -> dict[str, Tensor]:
         return {"weights": state["w"]}
