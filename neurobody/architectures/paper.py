@@ -15,6 +15,7 @@ The paper is under-specified or fails as printed in places; every reading is a f
 from __future__ import annotations
 
 import json
+import textwrap
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
@@ -185,15 +186,16 @@ class PaperConfig:
         skip = {"learning", "fixed_mu", "hold_pattern"}
         return {k: {"printed": printed[k], "used": v} for k, v in mine.items() if k not in skip and v != printed[k]}
 
-    def departure_note(self) -> str:
-        """:meth:`departures` in one line for figure titles: each field and the value used (the
-        map as "map moved")."""
+    def departure_note(self, width: int | None = 100) -> str:
+        """:meth:`departures` for figure titles: each field and the value used (the map as "map
+        moved"), wrapped to lines of at most ``width`` characters (``None``: one line)."""
 
         def short(v) -> str:
             return f"{v:g}" if isinstance(v, float) else str(v)
 
         parts = ["map moved" if k == "centers" else f"{k} {short(d['used'])}" for k, d in self.departures().items()]
-        return "departures from the printed model: " + ", ".join(parts) if parts else "the model as printed"
+        note = "departures from the printed model: " + ", ".join(parts) if parts else "the model as printed"
+        return note if width is None else textwrap.fill(note, width)
 
     def summary(self) -> dict:
         """JSON-able fields (tensors as lists) for run metadata."""
