@@ -266,6 +266,23 @@ class Circuit(nn.Module):
             if t.dim() > len(self._port(ref, "input").shape) and t.shape[0] not in (1, batch):
                 raise ValueError(f"constant for {ref} has batch size {t.shape[0]}, but the state has batch {batch}")
 
+    def per_system_buffers(self, batch: int) -> set[str]:
+        """The buffers (names as in ``named_buffers``) that hold one value per system of a batch
+        of ``batch``: blocks' per-batch parameters and constants given ``[B, *shape]``."""
+        if batch == 1:
+            return set()
+        names = {
+            f"blocks.{b}.{name}"
+            for b, block in self.blocks.items()
+            for name, size in block.parameter_batch_sizes().items()
+            if size == batch
+        }
+        for ref, buf in self._constants.items():
+            t = getattr(self, buf)
+            if t.dim() > len(self._port(ref, "input").shape) and t.shape[0] == batch:
+                names.add(buf)
+        return names
+
     def _check_state_shapes(self, states: Mapping[str, Mapping[str, Tensor]], batch: int) -> None:
         for b, block in self.blocks.items():
             for p in block.state_ports:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from tqdm.auto import tqdm
 from .block import Event
 from .body import BODY_INPUT, ExternalBody, HeldBody
 from .circuit import Circuit, PortRef
+from .fused import FusedStepper, FusionError
 from .integrators import get_integrator
 from .recording import Recorder, Run, largest_divisor_at_most, n_samples
 
@@ -54,7 +56,10 @@ class Simulator:
             largest divisor of ``every`` not above it, so samples fall on chunk ends.
         compile: compile the chunk with ``torch.compile`` (worth it for long runs; the first
             call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper (with
-            ``loop`` it keeps the whole loop in C++).
+            ``loop`` it keeps the whole loop in C++). ``"fused"``: the fast path of long runs,
+            the step lowered to one C++ loop over systems and steps (:mod:`neurobody.fused`;
+            implies ``loop``); a step it cannot lower runs as ``loop=True,
+            compile="cpp_wrapper"`` with a warning naming why.
         loop: run each chunk as a ``while_loop`` of single steps (:meth:`advance_loop`) instead of
             unrolling it: compile time no longer grows with ``chunk``, so ``chunk`` can be as
             large as ``every``. Events are kept in ``event_slots`` slots per system and chunk; a
@@ -108,7 +113,9 @@ class Simulator:
         self.progress = progress
         self.checkpoint_seconds = float(checkpoint_seconds)
         self.compile = compile
-        self.loop = bool(loop)
+        if compile not in (False, True, "cpp_wrapper", "fused"):
+            raise ValueError(f"compile must be False, True, 'cpp_wrapper' or 'fused', got {compile!r}")
+        self.loop = bool(loop) or compile == "fused"
         self.event_slots = int(event_slots)
         self._compiled = None
         self._event_specs: dict[str, tuple[int, torch.dtype, torch.dtype]] = {}
@@ -218,7 +225,22 @@ class Simulator:
         finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
         return yc, yd, events_out, samples, finite
 
-    def _advance_fn(self, n: int):
+    def _advance_fn(self, n: int, yc: Tensor, yd: Tensor):
+        if self.compile == "fused" and not (self._compiled is not None and self._compiled.fits(yc, yd)):
+            try:
+                self._compiled = FusedStepper(
+                    self.step,
+                    lambda yc, yd: self.circuit.read(self.record_keys, yc, yd).values(),
+                    self.circuit,
+                    yc,
+                    yd,
+                    list(self._event_specs),
+                    self.event_slots,
+                    self.dt,
+                )
+            except FusionError as error:
+                warnings.warn(f"{error}; stepping with loop=True, compile='cpp_wrapper' instead", stacklevel=3)
+                self.compile = "cpp_wrapper"
         if self.loop:
             if not self.compile:
                 return self.advance_loop
@@ -242,12 +264,16 @@ class Simulator:
         and whether the state stayed finite."""
         t = torch.tensor(t_start, dtype=torch.float64)
         if self.loop:
-            yc_new, yd_new, events, samples, finite = self._advance_fn(n)(yc, yd, t, torch.tensor(n, dtype=torch.int64))
-            if all(bool((count <= self.event_slots).all()) for count, *_ in events.values()):
+            advance = self._advance_fn(n, yc, yd)
+            yc_new, yd_new, events, samples, finite = advance(yc, yd, t, torch.tensor(n, dtype=torch.int64))
+            # the most events of each kind a system had (one small op for all kinds: per chunk, it counts)
+            most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
+            if all(m <= self.event_slots for m in most):
                 read = dict(zip(self._keys, samples, strict=True))
-                return yc_new, yd_new, self._loop_rows(events, yc.shape[-1]), read, finite
+                happened = {name: e for (name, e), m in zip(events.items(), most, strict=True) if m}
+                return yc_new, yd_new, self._loop_rows(happened, yc.shape[-1]), read, finite
             # more events than slots in this chunk: step it again unrolled, so that none is lost
-        unrolled = self.advance if self.loop else self._advance_fn(n)
+        unrolled = self.advance if self.loop else self._advance_fn(n, yc, yd)
         yc_new, yd_new, events, finite = unrolled(yc, yd, t, n)
         rows = []
         for name, (mask, at, values) in events.items():

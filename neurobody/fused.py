@@ -1,0 +1,731 @@
+"""The fused stepper: a circuit's step lowered to one C++ loop over systems and steps.
+
+Inductor compiles a step well, but its wrapper allocates every intermediate buffer of the step
+anew each iteration of a ``while_loop``; on the paper's circuit at batch 8 that overhead was 87%
+of a step. Here the step is traced once (``make_fx``, one system, every buffer of the circuit an
+input) into aten operations, and each tensor of the trace is expanded into its elements: the
+per-unit sizes are tiny (3 muscles, 6 afferents), so a step becomes straight-line scalar code,
+and a sum over units an unrolled sum. That code is emitted as the body of
+
+    for each system b:  load its state into locals
+        for each step i:  the step (the integrator's stages, the discrete updates, the events)
+        store its state; evaluate the recorded ports
+
+compiled with the system's C++ compiler and called through ``ctypes``: nothing is allocated per
+step and the state stays in registers. Any circuit of blocks takes this path, a user's own blocks
+included, as long as its step uses the aten operations in :data:`ELEMENTWISE` and the shape
+operations below (an unsupported one raises :class:`FusionError`, naming it); nothing in it knows
+the paper's circuit. Requirements that tracing imposes: blocks never mix systems (the trace is of
+one), and a step's Python control flow does not depend on tensor values.
+
+Events are kept as :meth:`~neurobody.simulator.Simulator.advance_loop` keeps them: the first
+``slots`` of each kind per system and chunk, with their step index, and the count.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import operator
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+from torch.fx.experimental.proxy_tensor import make_fx
+
+from .circuit import Circuit
+
+__all__ = ["FusionError", "FusedStepper", "compiler"]
+
+aten = torch.ops.aten
+
+_CTYPES = {
+    torch.float64: "double",
+    torch.float32: "float",
+    torch.int64: "int64_t",
+    torch.int32: "int32_t",
+    torch.bool: "bool",
+}
+
+
+class FusionError(RuntimeError):
+    """The step cannot be fused (an unsupported operation, or no C++ compiler)."""
+
+
+class Sym:
+    """A scalar of the generated code: a C++ expression (a variable name) and its type."""
+
+    __slots__ = ("code", "dtype")
+
+    def __init__(self, code: str, dtype: torch.dtype) -> None:
+        self.code, self.dtype = code, dtype
+
+
+def _dtype_of(x) -> torch.dtype:
+    if isinstance(x, Sym):
+        return x.dtype
+    if isinstance(x, bool):
+        return torch.bool
+    if isinstance(x, int):
+        return torch.int64
+    return torch.float64
+
+
+def _promote(a, b) -> torch.dtype:
+    return torch.promote_types(_dtype_of(a), _dtype_of(b))
+
+
+def _literal(value, dtype: torch.dtype) -> str:
+    if dtype == torch.bool:
+        return "true" if value else "false"
+    if not dtype.is_floating_point:
+        return f"INT64_C({int(value)})"
+    v = float(value)
+    if math.isnan(v):
+        return "NAN"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "(-INFINITY)"
+    return repr(v)
+
+
+def _c(x) -> str:
+    return x.code if isinstance(x, Sym) else _literal(x, _dtype_of(x))
+
+
+def _cast(x, dtype: torch.dtype) -> str:
+    return f"({_CTYPES[dtype]})({_c(x)})"
+
+
+#: elementwise aten operations: a function of the operands' C++ code (and the output dtype)
+ELEMENTWISE: dict = {
+    aten.add.Tensor: lambda a, b, alpha=1: f"({a} + {b})" if alpha == 1 else f"({a} + {alpha!r} * {b})",
+    aten.sub.Tensor: lambda a, b, alpha=1: f"({a} - {b})" if alpha == 1 else f"({a} - {alpha!r} * {b})",
+    aten.rsub.Scalar: lambda a, b, alpha=1: f"({b} - {a})" if alpha == 1 else f"({b} - {alpha!r} * {a})",
+    aten.mul.Tensor: lambda a, b: f"({a} * {b})",
+    aten.div.Tensor: lambda a, b: f"({a} / {b})",
+    aten.neg.default: lambda a: f"(-{a})",
+    aten.abs.default: lambda a: f"std::abs({a})",
+    aten.exp.default: lambda a: f"std::exp({a})",
+    aten.expm1.default: lambda a: f"std::expm1({a})",
+    aten.log.default: lambda a: f"std::log({a})",
+    aten.log1p.default: lambda a: f"std::log1p({a})",
+    aten.sqrt.default: lambda a: f"std::sqrt({a})",
+    aten.rsqrt.default: lambda a: f"(1 / std::sqrt({a}))",
+    aten.reciprocal.default: lambda a: f"(1 / {a})",
+    aten.sin.default: lambda a: f"std::sin({a})",
+    aten.cos.default: lambda a: f"std::cos({a})",
+    aten.tan.default: lambda a: f"std::tan({a})",
+    aten.tanh.default: lambda a: f"std::tanh({a})",
+    aten.sinh.default: lambda a: f"std::sinh({a})",
+    aten.cosh.default: lambda a: f"std::cosh({a})",
+    aten.atan.default: lambda a: f"std::atan({a})",
+    aten.atan2.default: lambda a, b: f"std::atan2({a}, {b})",
+    aten.floor.default: lambda a: f"std::floor({a})",
+    aten.ceil.default: lambda a: f"std::ceil({a})",
+    aten.sigmoid.default: lambda a: f"nb_sigmoid({a})",
+    aten.pow.Tensor_Scalar: lambda a, b: f"({a} * {a})" if b == "2.0" or b == "INT64_C(2)" else f"std::pow({a}, {b})",
+    aten.pow.Tensor_Tensor: lambda a, b: f"std::pow({a}, {b})",
+    aten.minimum.default: lambda a, b: f"nb_min({a}, {b})",
+    aten.maximum.default: lambda a, b: f"nb_max({a}, {b})",
+    aten.clamp_min.default: lambda a, b: f"nb_max({a}, {b})",
+    aten.clamp_max.default: lambda a, b: f"nb_min({a}, {b})",
+    aten.sign.default: lambda a: f"nb_sign({a})",
+    aten.remainder.Scalar: lambda a, b: f"nb_remainder({a}, {b})",
+    aten.remainder.Tensor: lambda a, b: f"nb_remainder({a}, {b})",
+    aten.fmod.Scalar: lambda a, b: f"std::fmod({a}, {b})",
+    aten.where.self: lambda c, a, b: f"({c} ? {a} : {b})",
+    aten.gt.Scalar: lambda a, b: f"({a} > {b})",
+    aten.gt.Tensor: lambda a, b: f"({a} > {b})",
+    aten.lt.Scalar: lambda a, b: f"({a} < {b})",
+    aten.lt.Tensor: lambda a, b: f"({a} < {b})",
+    aten.ge.Scalar: lambda a, b: f"({a} >= {b})",
+    aten.ge.Tensor: lambda a, b: f"({a} >= {b})",
+    aten.le.Scalar: lambda a, b: f"({a} <= {b})",
+    aten.le.Tensor: lambda a, b: f"({a} <= {b})",
+    aten.eq.Scalar: lambda a, b: f"({a} == {b})",
+    aten.eq.Tensor: lambda a, b: f"({a} == {b})",
+    aten.ne.Scalar: lambda a, b: f"({a} != {b})",
+    aten.ne.Tensor: lambda a, b: f"({a} != {b})",
+    aten.bitwise_and.Tensor: lambda a, b: f"({a} & {b})",
+    aten.bitwise_or.Tensor: lambda a, b: f"({a} | {b})",
+    aten.bitwise_xor.Tensor: lambda a, b: f"({a} ^ {b})",
+    aten.bitwise_not.default: lambda a: f"nb_not({a})",
+    aten.logical_and.default: lambda a, b: f"((bool)({a}) && (bool)({b}))",
+    aten.logical_or.default: lambda a, b: f"((bool)({a}) || (bool)({b}))",
+    aten.logical_not.default: lambda a: f"(!(bool)({a}))",
+}
+
+#: clamp takes optional bounds
+_CLAMP = aten.clamp.default
+
+_PREAMBLE = r"""
+#include <cmath>
+#include <cstdint>
+// NaN-propagating, as torch.minimum / maximum / clamp
+template <class T, class U> static inline auto nb_min(T a, U b) { return (a < b || a != a) ? a : (decltype(a + b))b; }
+template <class T, class U> static inline auto nb_max(T a, U b) { return (a > b || a != a) ? a : (decltype(a + b))b; }
+static inline bool nb_not(bool a) { return !a; }
+template <class T> static inline T nb_not(T a) { return ~a; }
+template <class T> static inline T nb_sigmoid(T a) { return 1 / (1 + std::exp(-a)); }
+template <class T> static inline T nb_sign(T a) { return (T)((T(0) < a) - (a < T(0))); }
+// Python's modulo, as torch.remainder: the result has the divisor's sign
+template <class T, class U> static inline auto nb_remainder(T a, U b) {
+    auto m = std::fmod(a, b);
+    if (m != 0 && ((b < 0) != (m < 0))) m += b;
+    return m;
+}
+"""
+
+
+class _Emitter:
+    """Collects the statements of one straight-line scalar program."""
+
+    def __init__(self, prefix: str) -> None:
+        self.lines: list[str] = []
+        self.prefix = prefix
+        self.count = 0
+
+    def var(self, dtype: torch.dtype, code: str) -> Sym:
+        name = f"{self.prefix}{self.count}"
+        self.count += 1
+        self.lines.append(f"const {_CTYPES[dtype]} {name} = {code};")
+        return Sym(name, dtype)
+
+    def elem(self, op, args: tuple, dtype: torch.dtype, kwargs: dict | None = None):
+        """One elementwise operation on scalars: folded when every operand is a constant."""
+        kwargs = kwargs or {}
+        if not any(isinstance(a, Sym) for a in args):
+            schema = op._schema.arguments
+            t = [
+                torch.tensor(a, dtype=_dtype_of(a)) if isinstance(schema[i].type, torch.TensorType) else a
+                for i, a in enumerate(args)
+            ]
+            return op(*t, **kwargs).to(dtype).item()
+        if op is aten.where.self and not isinstance(args[0], Sym):
+            return args[1] if args[0] else args[2]
+        if dtype not in _CTYPES:
+            raise FusionError(f"dtype {dtype} of {op} is not supported by the fused step")
+        code = ELEMENTWISE[op](*(_c(a) for a in args), **kwargs)
+        return self.var(dtype, f"({_CTYPES[dtype]})({code})")
+
+
+def _array(x) -> np.ndarray:
+    return x if isinstance(x, np.ndarray) else np.asarray(x, dtype=object)
+
+
+def _constant_array(t: Tensor) -> np.ndarray:
+    return np.asarray(t.detach().cpu().tolist(), dtype=object).reshape(tuple(t.shape))
+
+
+def _reduce(a: np.ndarray, dims, keepdim: bool, fold: Callable) -> np.ndarray:
+    """Reduce ``a`` over ``dims`` (all when empty) with ``fold(values) -> value``."""
+    nd = a.ndim
+    dims = sorted({d % nd for d in (range(nd) if not dims else dims)}) if nd else []
+    keep = [d for d in range(nd) if d not in dims]
+    moved = np.transpose(a, keep + dims)
+    kept_shape = [a.shape[d] for d in keep]
+    rows = moved.reshape(int(np.prod(kept_shape, dtype=np.int64)), -1)
+    out = np.empty(rows.shape[0], dtype=object)
+    for r in range(rows.shape[0]):
+        out[r] = fold(list(rows[r]))
+    out = out.reshape(kept_shape)
+    if keepdim:
+        out = out.reshape([1 if d in dims else a.shape[d] for d in range(nd)])
+    return out
+
+
+class _Lowering:
+    """Runs an aten graph on object arrays of scalars (:class:`Sym` or Python numbers)."""
+
+    def __init__(self, gm: torch.fx.GraphModule, em: _Emitter) -> None:
+        self.gm, self.em = gm, em
+
+    def run(self, inputs: Sequence) -> list:
+        env: dict = {}
+        placeholders = iter(inputs)
+        outputs = None
+        for node in self.gm.graph.nodes:
+            if node.op == "placeholder":
+                env[node] = next(placeholders)
+            elif node.op == "get_attr":
+                env[node] = _constant_array(getattr(self.gm, node.target))
+            elif node.op == "call_function":
+                args = torch.fx.node.map_arg(node.args, lambda n: env[n])
+                kwargs = torch.fx.node.map_arg(node.kwargs, lambda n: env[n])
+                env[node] = self.call(node, args, kwargs)
+            elif node.op == "output":
+                outputs = torch.fx.node.map_arg(node.args[0], lambda n: env[n])
+        return list(outputs)
+
+    def _elementwise(self, op, node, args, kwargs) -> np.ndarray:
+        dtype = node.meta["val"].dtype
+        arrays = [a for a in args if isinstance(a, np.ndarray)]
+        shape = np.broadcast_shapes(*(a.shape for a in arrays)) if arrays else ()
+        cols = [np.broadcast_to(a, shape).reshape(-1) if isinstance(a, np.ndarray) else None for a in args]
+        out = np.empty(int(np.prod(shape, dtype=np.int64)), dtype=object)
+        for i in range(out.size):
+            operands = tuple(c[i] if c is not None else a for c, a in zip(cols, args, strict=True))
+            out[i] = self.em.elem(op, operands, dtype, kwargs)
+        return out.reshape(shape)
+
+    def convert(self, x, dtype: torch.dtype):
+        """A scalar in another dtype."""
+        if isinstance(x, Sym):
+            return x if x.dtype == dtype else self.em.var(dtype, _cast(x, dtype))
+        return torch.tensor(x, dtype=_dtype_of(x)).to(dtype).item()
+
+    def call(self, node, args, kwargs):
+        op = node.target
+        em = self.em
+        val = node.meta.get("val")
+        shape = tuple(val.shape) if isinstance(val, Tensor) else None
+        if op is operator.getitem:
+            return args[0][args[1]]
+        if op in ELEMENTWISE:
+            return self._elementwise(op, node, args, kwargs)
+        if op is _CLAMP:
+            x, lo, hi = (list(args) + [None, None])[:3]
+            lo, hi = kwargs.get("min", lo), kwargs.get("max", hi)
+            if lo is not None:
+                x = self._elementwise(aten.clamp_min.default, node, (x, lo), {})
+            if hi is not None:
+                x = self._elementwise(aten.clamp_max.default, node, (x, hi), {})
+            return x
+        if op in (aten._to_copy.default, aten.to.dtype, aten.to.dtype_layout):
+            a = _array(args[0])
+            return np.array([self.convert(x, val.dtype) for x in a.reshape(-1)] or [], dtype=object).reshape(a.shape)
+        if op in (aten.view.default, aten._unsafe_view.default, aten.reshape.default, aten.squeeze.dim):
+            return _array(args[0]).reshape(shape)
+        if op in (aten.squeeze.default, aten.squeeze.dims, aten.unsqueeze.default, aten.view_as.default):
+            return _array(args[0]).reshape(shape)
+        if op in (aten.clone.default, aten.alias.default, aten.lift_fresh_copy.default, aten.detach.default):
+            return _array(args[0])
+        if op is aten.t.default:
+            return _array(args[0]).T
+        if op is aten.transpose.int:
+            return np.swapaxes(_array(args[0]), args[1], args[2])
+        if op is aten.permute.default:
+            return np.transpose(_array(args[0]), [d % len(args[1]) for d in args[1]])
+        if op is aten.expand.default:
+            return np.broadcast_to(_array(args[0]), shape)
+        if op in (aten.split_with_sizes.default, aten.split.Tensor):
+            a, sizes = _array(args[0]), args[1]
+            dim = (args[2] if len(args) > 2 else kwargs.get("dim", 0)) % a.ndim
+            if isinstance(sizes, int):
+                sizes = [min(sizes, a.shape[dim] - s) for s in range(0, a.shape[dim], sizes)]
+            return np.split(a, np.cumsum(sizes)[:-1], axis=dim)
+        if op is aten.unbind.int:
+            a = _array(args[0])
+            dim = (args[1] if len(args) > 1 else 0) % a.ndim
+            return [np.take(a, i, axis=dim) for i in range(a.shape[dim])]
+        if op is aten.stack.default:
+            dim = args[1] if len(args) > 1 else 0
+            return np.stack([_array(x) for x in args[0]], axis=dim % (len(shape)))
+        if op is aten.cat.default:
+            dim = args[1] if len(args) > 1 else 0
+            parts = [_array(x) for x in args[0] if _array(x).size or _array(x).ndim > 1]
+            return np.concatenate(parts, axis=dim % len(shape)).reshape(shape)
+        if op is aten.slice.Tensor:
+            a = _array(args[0])
+            dim, start, end, step = (list(args[1:]) + [0, None, None, 1][len(args) - 1 :])[:4]
+            index = [slice(None)] * a.ndim
+            index[dim % a.ndim] = slice(start, end, step)
+            return a[tuple(index)]
+        if op is aten.select.int:
+            a = _array(args[0])
+            return np.take(a, args[2], axis=args[1] % a.ndim)
+        if op in (aten.sum.dim_IntList, aten.sum.default, aten.mean.dim, aten.mean.default):
+            a = _array(args[0])
+            dims = args[1] if len(args) > 1 else None
+            keepdim = args[2] if len(args) > 2 else kwargs.get("keepdim", False)
+            mean = op in (aten.mean.dim, aten.mean.default)
+            dtype = val.dtype
+
+            def total(xs, dtype=dtype, mean=mean):
+                s = self.convert(xs[0], dtype)
+                for x in xs[1:]:
+                    s = em.elem(aten.add.Tensor, (s, x), dtype)
+                return em.elem(aten.div.Tensor, (s, float(len(xs))), dtype) if mean else s
+
+            return _reduce(a, dims, keepdim, total).reshape(shape)
+        if op in (aten.amax.default, aten.amin.default, aten.any.dim, aten.all.dim, aten.any.default, aten.all.default):
+            a = _array(args[0])
+            dims = args[1] if len(args) > 1 else None
+            dims = [dims] if isinstance(dims, int) else dims
+            keepdim = args[2] if len(args) > 2 else kwargs.get("keepdim", False)
+            combine = {
+                aten.amax.default: aten.maximum.default,
+                aten.amin.default: aten.minimum.default,
+                aten.any.dim: aten.logical_or.default,
+                aten.any.default: aten.logical_or.default,
+                aten.all.dim: aten.logical_and.default,
+                aten.all.default: aten.logical_and.default,
+            }[op]
+            dtype = val.dtype
+
+            def fold(xs, combine=combine, dtype=dtype):
+                s = self.convert(xs[0], dtype)
+                for x in xs[1:]:
+                    s = em.elem(combine, (s, x), dtype)
+                return s
+
+            return _reduce(a, dims, keepdim, fold).reshape(shape)
+        if op is aten.linalg_vector_norm.default:
+            a = _array(args[0])
+            order = args[1] if len(args) > 1 else kwargs.get("ord", 2)
+            if order != 2:
+                raise FusionError(f"linalg_vector_norm of order {order} is not supported by the fused step")
+            dims = args[2] if len(args) > 2 else kwargs.get("dim")
+            keepdim = args[3] if len(args) > 3 else kwargs.get("keepdim", False)
+            dtype = val.dtype
+
+            def norm(xs, dtype=dtype):
+                s = em.elem(aten.mul.Tensor, (xs[0], xs[0]), dtype)
+                for x in xs[1:]:
+                    s = em.elem(aten.add.Tensor, (s, em.elem(aten.mul.Tensor, (x, x), dtype)), dtype)
+                return em.elem(aten.sqrt.default, (s,), dtype)
+
+            return _reduce(a, dims, keepdim, norm).reshape(shape)
+        if op in (aten.bmm.default, aten.mm.default):
+            a, b = _array(args[0]), _array(args[1])
+            dtype = val.dtype
+            batched = a.reshape((-1,) + a.shape[-2:]), b.reshape((-1,) + b.shape[-2:])
+            out = np.empty((batched[0].shape[0], a.shape[-2], b.shape[-1]), dtype=object)
+            for q in range(out.shape[0]):
+                for i in range(out.shape[1]):
+                    for j in range(out.shape[2]):
+                        s = em.elem(aten.mul.Tensor, (batched[0][q, i, 0], batched[1][q, 0, j]), dtype)
+                        for k in range(1, a.shape[-1]):
+                            p = em.elem(aten.mul.Tensor, (batched[0][q, i, k], batched[1][q, k, j]), dtype)
+                            s = em.elem(aten.add.Tensor, (s, p), dtype)
+                        out[q, i, j] = s
+            return out.reshape(shape)
+        if op in (
+            aten.zeros_like.default,
+            aten.ones_like.default,
+            aten.full_like.default,
+            aten.new_zeros.default,
+            aten.new_ones.default,
+            aten.new_full.default,
+            aten.zeros.default,
+            aten.ones.default,
+            aten.full.default,
+            aten.scalar_tensor.default,
+            aten.arange.start_step,
+            aten.arange.default,
+            aten.arange.start,
+        ):
+            return _constant_array(op(*_fake_free(args), **kwargs))
+        raise FusionError(f"the fused step does not support the operation {op} (node {node.name})")
+
+
+def _fake_free(args):
+    """Arguments for a creation operation run for real: arrays become zeros of their shape."""
+    return [torch.zeros(a.shape, dtype=torch.float64) if isinstance(a, np.ndarray) else a for a in args]
+
+
+def compiler() -> str | None:
+    """The C++ compiler the fused step uses (``$CXX``, else the first of c++, g++, clang++ found)."""
+    return os.environ.get("CXX") or next((c for c in (shutil.which(n) for n in ("c++", "g++", "clang++")) if c), None)
+
+
+def _cache_dir() -> Path:
+    return Path(os.environ.get("NEUROBODY_CACHE", Path(tempfile.gettempdir()) / f"neurobody_{os.getuid()}")) / "fused"
+
+
+def _build(source: str) -> ctypes.CDLL:
+    """Compile ``source`` into a shared library (kept, by the hash of the source and flags)."""
+    cxx = compiler()
+    if cxx is None:
+        raise FusionError("the fused step needs a C++ compiler (set $CXX): none of c++, g++, clang++ was found")
+    flags = ["-O2", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC"]
+    key = hashlib.sha256((cxx + " ".join(flags) + source).encode()).hexdigest()[:24]
+    folder = _cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    lib = folder / f"step_{key}.so"
+    if not lib.exists():
+        src = folder / f"step_{key}.cpp"
+        src.write_text(source)
+        tmp = folder / f"step_{key}.{os.getpid()}.so"
+        done = subprocess.run([cxx, *flags, str(src), "-o", str(tmp)], capture_output=True, text=True)
+        if done.returncode:
+            raise FusionError(f"compiling the fused step failed ({cxx}):\n{done.stderr[-4000:]}")
+        os.replace(tmp, lib)
+    return ctypes.CDLL(str(lib))
+
+
+class FusedStepper:
+    """``n`` steps of every system in one call of a compiled C++ loop.
+
+    Args:
+        step: ``(yc, yd, t) -> (yc, yd, events)``, the simulator's pure step.
+        read: ``(yc, yd) -> tuple of [B, *shape]``, the recorded ports.
+        circuit: the circuit whose buffers (parameters, constants) the two functions read; they
+            are inputs of the compiled code, so changed values are used at the next call.
+        yc, yd: an example state ``[D, B]`` (its dtype is the compiled one).
+        event_names: the events the step returns, in this order.
+        slots: events of each kind kept per system and chunk.
+        dt: the step (for the step times ``t0 + i * dt``).
+
+    Raises:
+        FusionError: the step uses an operation the fusion does not support, or no C++ compiler.
+    """
+
+    def __init__(
+        self,
+        step: Callable,
+        read: Callable,
+        circuit: Circuit,
+        yc: Tensor,
+        yd: Tensor,
+        event_names: Sequence[str],
+        slots: int,
+        dt: float,
+    ) -> None:
+        self.circuit = circuit
+        self.names = list(event_names)
+        self.slots = int(slots)
+        self.dtype = yc.dtype
+        if self.dtype not in (torch.float64, torch.float32):
+            raise FusionError(f"the fused step supports float64 and float32 states, not {self.dtype}")
+        batch = yc.shape[-1]
+        per_system = circuit.per_system_buffers(batch)
+        self.per_system = per_system
+        self.batched = [name in per_system for name, _ in _named_buffers(circuit)]
+        # where each buffer lives: read anew at each call (circuit.to(dtype) replaces them)
+        self.buffer_slots = []
+        for name, _ in _named_buffers(circuit):
+            owner, _, leaf = name.rpartition(".")
+            self.buffer_slots.append((circuit.get_submodule(owner) if owner else circuit, leaf))
+        self.buffer_specs = [(b.shape, b.dtype) for _, b in _named_buffers(circuit)]
+        self._seen: list[Tensor] | None = None
+        self._pointers: list[int] = []
+        self.batch = batch
+        one = [b[:1] if batched else b for (_, b), batched in zip(_named_buffers(circuit), self.batched, strict=True)]
+        yc1, yd1 = yc[:, :1].clone(), yd[:, :1].clone()
+        t = torch.zeros((), dtype=torch.float64)
+
+        def traced_step(yc, yd, t, *buffers):
+            with _buffers(circuit, buffers):
+                yc, yd, events = step(yc, yd, t)
+            flat = [yc, yd]
+            for name in self.names:
+                e = events[name]
+                flat += [e.mask, e.time, e.values]
+            return tuple(flat)
+
+        def traced_read(yc, yd, *buffers):
+            with _buffers(circuit, buffers):
+                return tuple(read(yc, yd))
+
+        try:
+            g_step = make_fx(traced_step, tracing_mode="fake")(yc1, yd1, t, *one)
+            g_read = make_fx(traced_read, tracing_mode="fake")(yc1, yd1, *one)
+        except FusionError:
+            raise
+        except Exception as error:  # a data-dependent branch, an op fake tensors cannot run
+            raise FusionError(f"the step could not be traced for fusion: {type(error).__name__}: {error}") from error
+        outs = _outputs(g_step)
+        if tuple(outs[0].meta["val"].shape) != tuple(yc1.shape) or tuple(outs[1].meta["val"].shape) != tuple(yd1.shape):
+            raise FusionError(
+                "the step of one system returned a state of another shape: a block mixes systems, or holds"
+                " per-system values the circuit does not know of (see Circuit.per_system_buffers)"
+            )
+        self.read_shapes = [tuple(n.meta["val"].shape[1:]) for n in _outputs(g_read)]
+        self.event_specs = []
+        for k in range(len(self.names)):
+            _, time, values = outs[2 + 3 * k : 5 + 3 * k]
+            self.event_specs.append((time.meta["val"].dtype, values.meta["val"].dtype, values.meta["val"].shape[-1]))
+        # per system: the event times and values of every kind, then the samples
+        self.real_sizes: dict[torch.dtype, int] = {}
+        for t_type, v_type, width in self.event_specs:
+            self.real_sizes[t_type] = self.real_sizes.get(t_type, 0) + self.slots
+            self.real_sizes[v_type] = self.real_sizes.get(v_type, 0) + self.slots * width
+        self.real_sizes[self.dtype] = self.real_sizes.get(self.dtype, 0) + sum(math.prod(s) for s in self.read_shapes)
+        source = self._source(g_step, g_read, yc1, yd1, one, dt)
+        self.source_lines = source.count("\n")
+        self.lib = _build(source)
+        self.fn = self.lib.nb_chunk
+        self.fn.restype = None
+        self.fn.argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_double, ctypes.POINTER(ctypes.c_void_p)]
+
+    def _source(self, g_step, g_read, yc1, yd1, buffers, dt: float) -> str:
+        T = _CTYPES[self.dtype]
+        em = _Emitter("v")
+        prologue, per_system = [], []
+        inputs = []
+        for k, (buf, batched) in enumerate(zip(buffers, self.batched, strict=True)):
+            ctype = _CTYPES.get(buf.dtype)
+            if ctype is None:
+                raise FusionError(f"a circuit buffer has dtype {buf.dtype}, which the fused step does not support")
+            prologue.append(f"const {ctype}* P{k} = (const {ctype}*)args[{2 + k}];")
+            arr = np.empty(buf.numel(), dtype=object)
+            for j in range(buf.numel()):
+                # a per-system buffer is [B, ...]: system b's values start at b * (its size per system)
+                where = f"P{k}[b * {buf.numel()} + {j}]" if batched else f"P{k}[{j}]"
+                (per_system if batched else prologue).append(f"const {ctype} p{k}_{j} = {where};")
+                arr[j] = Sym(f"p{k}_{j}", buf.dtype)
+            inputs.append(arr.reshape(tuple(buf.shape)))
+        first_event = 2 + len(buffers)
+        dc, dd = yc1.shape[0], yd1.shape[0]
+        yc_syms = np.array([Sym(f"yc{k}", self.dtype) for k in range(dc)], dtype=object).reshape(dc, 1)
+        yd_syms = np.array([Sym(f"yd{k}", self.dtype) for k in range(dd)], dtype=object).reshape(dd, 1)
+        t_sym = np.array(Sym("t", torch.float64), dtype=object)
+        outs = _Lowering(g_step, em).run([yc_syms, yd_syms, t_sym, *inputs])
+        body = list(em.lines)
+        new_c, new_d = outs[0].reshape(-1), outs[1].reshape(-1)
+        assign = [f"const {T} n_yc{k} = {_c(v)};" for k, v in enumerate(new_c)]
+        assign += [f"const {T} n_yd{k} = {_c(v)};" for k, v in enumerate(new_d)]
+        assign += [f"yc{k} = n_yc{k};" for k in range(dc)] + [f"yd{k} = n_yd{k};" for k in range(dd)]
+        events, ev_decl, ev_store = [], [], []
+        slot = 4  # pointers per kind of event: count, step, time, values
+        for k in range(len(self.names)):
+            mask, time, values = outs[2 + 3 * k : 5 + 3 * k]
+            t_type, v_type, width = self.event_specs[k]
+            p = f"e{k}"
+            ev_decl += [
+                f"int64_t* {p}_count = (int64_t*)ev[{slot * k}];",
+                f"int64_t* {p}_step = (int64_t*)ev[{slot * k + 1}];",
+                f"{_CTYPES[t_type]}* {p}_time = ({_CTYPES[t_type]}*)ev[{slot * k + 2}];",
+                f"{_CTYPES[v_type]}* {p}_values = ({_CTYPES[v_type]}*)ev[{slot * k + 3}];",
+            ]
+            vals = values.reshape(-1)
+            events += [
+                f"if ({_c(mask.reshape(-1)[0])}) {{",
+                f"  if ({p}_n < {self.slots}) {{",
+                f"    {p}_step[{p}_n * B + b] = i;",
+                f"    {p}_time[{p}_n * B + b] = {_c(time.reshape(-1)[0])};",
+                *(f"    {p}_values[({p}_n * B + b) * {width} + {j}] = {_c(v)};" for j, v in enumerate(vals)),
+                "  }",
+                f"  ++{p}_n;",
+                "}",
+            ]
+            ev_store.append(f"{p}_count[b] = {p}_n;")
+        em_read = _Emitter("r")
+        yc_r = np.array([Sym(f"yc{k}", self.dtype) for k in range(dc)], dtype=object).reshape(dc, 1)
+        yd_r = np.array([Sym(f"yd{k}", self.dtype) for k in range(dd)], dtype=object).reshape(dd, 1)
+        read_outs = _Lowering(g_read, em_read).run([yc_r, yd_r, *inputs])
+        samples = []
+        for k, out in enumerate(read_outs):
+            flat = out.reshape(-1)
+            samples += [f"out[{k}][b * {flat.size} + {j}] = {_c(v)};" for j, v in enumerate(flat)]
+        n_ev = len(self.names)
+        lines = [
+            _PREAMBLE,
+            # args: the state (yc then yd, [D, B] each), the finite flag, the buffers, the events, the samples
+            'extern "C" void nb_chunk(int64_t B, int64_t n, double t0, void** args) {',
+            f"  {T}* yc = ({T}*)args[0];",
+            f"  {T}* yd = yc + {dc} * B;",
+            "  int64_t* finite = (int64_t*)args[1];",
+            f"  void** ev = args + {first_event};",
+            f"  {T}** out = ({T}**)(args + {first_event + slot * n_ev});",
+            "  bool all_finite = true;",
+            *("  " + x for x in prologue + ev_decl),
+            "  for (int64_t b = 0; b < B; ++b) {",
+            *("    " + x for x in per_system),
+            *(f"    {T} yc{k} = yc[{k} * B + b];" for k in range(dc)),
+            *(f"    {T} yd{k} = yd[{k} * B + b];" for k in range(dd)),
+            *(f"    int64_t e{k}_n = 0;" for k in range(n_ev)),
+            "    for (int64_t i = 0; i < n; ++i) {",
+            # t0 + i * dt as advance computes it (an int to double, then one product)
+            f"      const double t = t0 + (double)i * {dt!r};",
+            *("      " + x for x in body + events + assign),
+            "    }",
+            *("    " + x for x in ev_store),
+            *(f"    yc[{k} * B + b] = yc{k};" for k in range(dc)),
+            *(f"    yd[{k} * B + b] = yd{k};" for k in range(dd)),
+            *(
+                f"    all_finite = all_finite && std::isfinite(y{k});"
+                for k in [f"c{j}" for j in range(dc)] + [f"d{j}" for j in range(dd)]
+            ),
+            "    {",
+            *("      " + x for x in em_read.lines + samples),
+            "    }",
+            "  }",
+            "  finite[0] = all_finite;",
+            "}",
+        ]
+        return "\n".join(lines) + "\n"
+
+    def fits(self, yc: Tensor, yd: Tensor) -> bool:
+        """Whether this compiled step runs the state ``(yc, yd)``: its dtype and batch size (which
+        decides the buffers held per system)."""
+        return yc.dtype == self.dtype and yc.shape[-1] == self.batch
+
+    def _buffer_pointers(self) -> list[int]:
+        """The buffers' addresses, checked again only when a buffer was replaced (``.to()``)."""
+        current = [module._buffers[leaf] for module, leaf in self.buffer_slots]
+        if self._seen is None or any(a is not b for a, b in zip(current, self._seen, strict=True)):
+            for buf, (shape, dtype), (_, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
+                if buf.shape != shape or buf.dtype != dtype or not buf.is_contiguous():
+                    raise FusionError(
+                        f"buffer {leaf} is now {tuple(buf.shape)} {buf.dtype}, fused as {tuple(shape)} {dtype}"
+                    )
+            self._seen, self._pointers = current, [b.data_ptr() for b in current]
+        return self._pointers
+
+    def __call__(self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor) -> tuple:
+        """The signature and results of :meth:`~neurobody.simulator.Simulator.advance_loop`."""
+        if yc.dtype != self.dtype or yd.dtype != self.dtype:
+            raise FusionError(f"the fused step was compiled for {self.dtype}, the state is {yc.dtype}")
+        batch, dc, dd, slots = yc.shape[-1], yc.shape[0], yd.shape[0], self.slots
+        state = torch.cat([yc.reshape(-1), yd.reshape(-1)])
+        # one allocation for the integers (the finite flag, event counts and steps) and one per
+        # dtype of the event times, values and samples
+        ints = torch.zeros(1 + len(self.names) * (1 + slots) * batch, dtype=torch.int64)
+        reals = {dt: torch.zeros(size * batch, dtype=dt) for dt, size in self.real_sizes.items()}
+        offsets = dict.fromkeys(reals, 0)
+
+        def take(dtype: torch.dtype, shape: tuple[int, ...]) -> Tensor:
+            size = math.prod(shape)
+            view = reals[dtype][offsets[dtype] : offsets[dtype] + size].view(shape)
+            offsets[dtype] += size
+            return view
+
+        pointers = [state.data_ptr(), ints.data_ptr(), *self._buffer_pointers()]
+        events = {}
+        for k, (name, (t_type, v_type, width)) in enumerate(zip(self.names, self.event_specs, strict=True)):
+            start = 1 + k * (1 + slots) * batch
+            count = ints[start : start + batch]
+            steps = ints[start + batch : start + (1 + slots) * batch].view(slots, batch)
+            events[name] = (count, steps, take(t_type, (slots, batch)), take(v_type, (slots, batch, width)))
+            pointers += [x.data_ptr() for x in events[name]]
+        samples = tuple(take(self.dtype, (batch, *s)) for s in self.read_shapes)
+        pointers += [x.data_ptr() for x in samples]
+        self.fn(batch, int(n), float(t0), (ctypes.c_void_p * len(pointers))(*pointers))
+        return state[: dc * batch].view(dc, batch), state[dc * batch :].view(dd, batch), events, samples, ints[0]
+
+
+class _buffers:
+    """Temporarily replace a module's buffers (in ``named_buffers`` order) by other tensors."""
+
+    def __init__(self, module: torch.nn.Module, values: Sequence[Tensor]) -> None:
+        self.module, self.values = module, values
+
+    def __enter__(self):
+        self.saved = []
+        for (name, old), new in zip(_named_buffers(self.module), self.values, strict=True):
+            owner, _, leaf = name.rpartition(".")
+            m = self.module.get_submodule(owner) if owner else self.module
+            self.saved.append((m, leaf, old))
+            m._buffers[leaf] = new
+
+    def __exit__(self, *exc):
+        for m, leaf, old in self.saved:
+            m._buffers[leaf] = old
+
+
+def _named_buffers(module: torch.nn.Module) -> list[tuple[str, Tensor]]:
+    # a tensor registered twice is replaced under both names
+    return list(module.named_buffers(remove_duplicate=False))
+
+
+def _outputs(gm: torch.fx.GraphModule) -> list:
+    return list(next(n for n in gm.graph.nodes if n.op == "output").args[0])
