@@ -185,18 +185,33 @@ template <class T, class U> static inline auto nb_remainder(T a, U b) {
 
 
 class _Emitter:
-    """Collects the statements of one straight-line scalar program."""
+    """Collects the statements of one straight-line scalar program. An expression computed
+    before is reused (the operations are pure), and :meth:`live` keeps only the statements the
+    results need (evaluating every output of every block computes some that nothing reads)."""
 
     def __init__(self, prefix: str) -> None:
-        self.lines: list[str] = []
+        self.lines: list[tuple[str, str, list[str]]] = []  # name, statement, the names it reads
+        self.known: dict[str, Sym] = {}
         self.prefix = prefix
-        self.count = 0
 
-    def var(self, dtype: torch.dtype, code: str) -> Sym:
-        name = f"{self.prefix}{self.count}"
-        self.count += 1
-        self.lines.append(f"const {_CTYPES[dtype]} {name} = {code};")
-        return Sym(name, dtype)
+    def var(self, dtype: torch.dtype, code: str, reads: Sequence) -> Sym:
+        statement = f"{_CTYPES[dtype]} {{}} = {code};"
+        if statement in self.known:
+            return self.known[statement]
+        name = f"{self.prefix}{len(self.lines)}"
+        self.lines.append((name, "const " + statement.format(name), [x.code for x in reads if isinstance(x, Sym)]))
+        self.known[statement] = Sym(name, dtype)
+        return self.known[statement]
+
+    def live(self, results) -> list[str]:
+        """The statements that ``results`` (scalars) depend on, in order."""
+        needed = {x.code for x in results if isinstance(x, Sym)}
+        kept = []
+        for name, statement, reads in reversed(self.lines):
+            if name in needed:
+                kept.append(statement)
+                needed.update(reads)
+        return kept[::-1]
 
     def elem(self, op, args: tuple, dtype: torch.dtype, kwargs: dict | None = None):
         """One elementwise operation on scalars: folded when every operand is a constant."""
@@ -213,7 +228,7 @@ class _Emitter:
         if dtype not in _CTYPES:
             raise FusionError(f"dtype {dtype} of {op} is not supported by the fused step")
         code = ELEMENTWISE[op](*(_c(a) for a in args), **kwargs)
-        return self.var(dtype, f"({_CTYPES[dtype]})({code})")
+        return self.var(dtype, f"({_CTYPES[dtype]})({code})", args)
 
 
 def _array(x) -> np.ndarray:
@@ -278,7 +293,7 @@ class _Lowering:
     def convert(self, x, dtype: torch.dtype):
         """A scalar in another dtype."""
         if isinstance(x, Sym):
-            return x if x.dtype == dtype else self.em.var(dtype, _cast(x, dtype))
+            return x if x.dtype == dtype else self.em.var(dtype, _cast(x, dtype), (x,))
         return torch.tensor(x, dtype=_dtype_of(x)).to(dtype).item()
 
     def call(self, node, args, kwargs):
@@ -506,6 +521,8 @@ class FusedStepper:
             self.buffer_slots.append((circuit.get_submodule(owner) if owner else circuit, leaf))
         self.buffer_specs = [(b.shape, b.dtype) for _, b in _named_buffers(circuit)]
         self._seen: list[Tensor] | None = None
+        self._results: list | None = None
+        self.shapes = (tuple(yc.shape), tuple(yd.shape))
         self._pointers: list[int] = []
         self.batch = batch
         one = [b[:1] if batched else b for (_, b), batched in zip(_named_buffers(circuit), self.batched, strict=True)]
@@ -579,7 +596,7 @@ class FusedStepper:
         yd_syms = np.array([Sym(f"yd{k}", self.dtype) for k in range(dd)], dtype=object).reshape(dd, 1)
         t_sym = np.array(Sym("t", torch.float64), dtype=object)
         outs = _Lowering(g_step, em).run([yc_syms, yd_syms, t_sym, *inputs])
-        body = list(em.lines)
+        body = em.live([x for out in outs for x in np.asarray(out, dtype=object).reshape(-1)])
         new_c, new_d = outs[0].reshape(-1), outs[1].reshape(-1)
         assign = [f"const {T} n_yc{k} = {_c(v)};" for k, v in enumerate(new_c)]
         assign += [f"const {T} n_yd{k} = {_c(v)};" for k, v in enumerate(new_d)]
@@ -646,7 +663,7 @@ class FusedStepper:
                 for k in [f"c{j}" for j in range(dc)] + [f"d{j}" for j in range(dd)]
             ),
             "    {",
-            *("      " + x for x in em_read.lines + samples),
+            *("      " + x for x in em_read.live([x for o in read_outs for x in o.reshape(-1)]) + samples),
             "    }",
             "  }",
             "  finite[0] = all_finite;",
@@ -671,14 +688,12 @@ class FusedStepper:
             self._seen, self._pointers = current, [b.data_ptr() for b in current]
         return self._pointers
 
-    def __call__(self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor) -> tuple:
-        """The signature and results of :meth:`~neurobody.simulator.Simulator.advance_loop`."""
-        if yc.dtype != self.dtype or yd.dtype != self.dtype:
-            raise FusionError(f"the fused step was compiled for {self.dtype}, the state is {yc.dtype}")
-        batch, dc, dd, slots = yc.shape[-1], yc.shape[0], yd.shape[0], self.slots
-        state = torch.cat([yc.reshape(-1), yd.reshape(-1)])
-        # one allocation for the integers (the finite flag, event counts and steps) and one per
-        # dtype of the event times, values and samples
+    def _outputs(self, batch: int) -> tuple:
+        """Buffers for one call's results: the state (yc then yd), one tensor of integers (the
+        finite flag, event counts and steps) and one per dtype of the event times, values and
+        samples, with the views the call returns into them."""
+        dc, dd, slots = self.shapes[0][0], self.shapes[1][0], self.slots
+        state = torch.zeros((dc + dd) * batch, dtype=self.dtype)
         ints = torch.zeros(1 + len(self.names) * (1 + slots) * batch, dtype=torch.int64)
         reals = {dt: torch.zeros(size * batch, dtype=dt) for dt, size in self.real_sizes.items()}
         offsets = dict.fromkeys(reals, 0)
@@ -689,18 +704,34 @@ class FusedStepper:
             offsets[dtype] += size
             return view
 
-        pointers = [state.data_ptr(), ints.data_ptr(), *self._buffer_pointers()]
         events = {}
         for k, (name, (t_type, v_type, width)) in enumerate(zip(self.names, self.event_specs, strict=True)):
             start = 1 + k * (1 + slots) * batch
             count = ints[start : start + batch]
             steps = ints[start + batch : start + (1 + slots) * batch].view(slots, batch)
             events[name] = (count, steps, take(t_type, (slots, batch)), take(v_type, (slots, batch, width)))
-            pointers += [x.data_ptr() for x in events[name]]
         samples = tuple(take(self.dtype, (batch, *s)) for s in self.read_shapes)
+        pointers = [ints.data_ptr()] + [x.data_ptr() for e in events.values() for x in e]
         pointers += [x.data_ptr() for x in samples]
-        self.fn(batch, int(n), float(t0), (ctypes.c_void_p * len(pointers))(*pointers))
-        return state[: dc * batch].view(dc, batch), state[dc * batch :].view(dd, batch), events, samples, ints[0]
+        views = (state[: dc * batch].view(dc, batch), state[dc * batch :].view(dd, batch))
+        return state, views, events, samples, ints[0], pointers
+
+    def __call__(self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor) -> tuple:
+        """The signature and results of :meth:`~neurobody.simulator.Simulator.advance_loop`, in
+        buffers kept between calls: two sets, used in turn, so that the results of a call (the
+        state it started from, too) stay valid until the next but one."""
+        if yc.dtype != self.dtype or yd.dtype != self.dtype:
+            raise FusionError(f"the fused step was compiled for {self.dtype}, the state is {yc.dtype}")
+        batch = yc.shape[-1]
+        if self._results is None:
+            self._results = [self._outputs(batch), self._outputs(batch)]
+        # write into the buffer the input does not live in
+        side = 1 if yc.data_ptr() == self._results[0][0].data_ptr() else 0
+        state, (yc_out, yd_out), events, samples, finite, pointers = self._results[side]
+        torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
+        args = [state.data_ptr(), *pointers[:1], *self._buffer_pointers(), *pointers[1:]]
+        self.fn(batch, int(n), float(t0), (ctypes.c_void_p * len(args))(*args))
+        return yc_out, yd_out, events, samples, finite
 
 
 class _buffers:
