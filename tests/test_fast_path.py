@@ -1,0 +1,153 @@
+"""The fused stepper (``Simulator(compile="fused")``, the recipes' default): the paper's circuit and
+a tutorial's user-defined circuit equal eager stepping, events are neither lost nor duplicated
+across chunks, and a step it cannot lower is refused with the operation named. Each circuit
+compiles once (a few seconds: the generated C++ of one step)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from bodies.massspring import MassSpring, massspring_circuit
+from neurobody import Block, Circuit, Event, Port
+from neurobody.architectures import PaperConfig, paper_circuit, paper_wires
+from neurobody.block import register_parameters
+from neurobody.fused import FusedStepper, FusionError, compiler
+from neurobody.simulator import Simulator
+from tests.helpers import Oscillator
+from tests.test_docs import python_blocks
+
+pytestmark = [
+    pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler"),
+    # a step the fusion refuses would fall back to inductor with this warning: here, a failure
+    pytest.mark.filterwarnings("error:.*stepping with loop=True"),
+]
+
+TUTORIAL = Path(__file__).resolve().parents[1] / "docs" / "tutorial_custom_block.md"
+
+
+def _runs(circuit: Circuit, batch: int, duration: float, dt: float, record: list[str], **kw):
+    """The same run stepped eagerly (looped chunks) and fused."""
+    return [
+        Simulator(circuit, dt, record=record, progress=False, compile=c, **kw).run(
+            circuit.initial_state(batch), duration
+        )
+        for c in (False, "fused")
+    ]
+
+
+def _assert_close(eager, fused, atol: float = 1e-12) -> None:
+    for key in eager.records.keys(True, True):
+        torch.testing.assert_close(fused.records[key], eager.records[key], rtol=0, atol=atol, msg=str(key))
+    for key in eager.state.keys(True, True):
+        torch.testing.assert_close(fused.state[key], eager.state[key], rtol=0, atol=atol, msg=str(key))
+    assert fused.events.keys() == eager.events.keys()
+    for name, ev in eager.events.items():
+        assert torch.equal(torch.as_tensor(fused.events[name].batch), torch.as_tensor(ev.batch)), name
+        for field in ("time", "values"):
+            got, want = (torch.as_tensor(getattr(e, field)) for e in (fused.events[name], ev))
+            torch.testing.assert_close(got, want, rtol=0, atol=atol, msg=f"{name}.{field}")
+
+
+def test_fused_paper_circuit_equals_eager_stepping():
+    """Basic and learning systems in one batch (a per-system parameter), recorded every 50 steps."""
+    phases = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0], [0.0, 0.3, 0.2]], dtype=torch.float64)
+    circuit = massspring_circuit(PaperConfig(learning=torch.tensor([0.0, 1.0, 1.0]), dt=0.02), initial_phase=phases)
+    record = ["performance.E", "controller.mu", "body.pos", "plasticity.w", "phase.phi"]
+    eager, fused = _runs(circuit, 3, 12.0, 0.02, record, every=50, chunk=50)
+    assert len(eager.events["phase.phase"]) >= 3  # CPG 1 crosses about every 8.1 s
+    _assert_close(eager, fused)
+    assert fused.meta["compile"] == "fused"
+
+
+def _tutorial_namespace() -> dict:
+    """The tutorial's imports and the blocks it defines (its code blocks that define classes)."""
+    namespace: dict = {"__name__": "tutorial_custom_block"}
+    blocks = python_blocks(TUTORIAL.read_text(encoding="utf-8"))
+    for _, code in blocks[:1] + [b for b in blocks if "\nclass " in "\n" + b[1]]:
+        exec(compile(code, str(TUTORIAL), "exec"), namespace)
+    return namespace
+
+
+def test_fused_tutorial_circuit_equals_eager_stepping():
+    """The tutorial's own blocks (Hopf oscillators with a per-system coupling, a speed norm and its
+    low-pass, a mix with a per-system weight, the lap counter) in the paper's circuit."""
+    ns = _tutorial_namespace()
+    config = PaperConfig(fixed_mu=0.0, learning=0.0)
+    blocks = dict(paper_circuit(MassSpring(3), config).blocks)
+    kappa = torch.tensor([0.0, 1.0, -3.0], dtype=torch.float64)
+    blocks["cpg"] = ns["HopfCPG"](3, period=2.0, coupling=kappa, initial_phase=torch.tensor([[-0.3, 0.2, 0.7]]))
+    blocks |= {"laps": ns["LapCounter"](), "speed": ns["Speed"](2), "avg": ns["LowPass"](1, tau=1.0)}
+    blocks["mix"] = ns["Mix"](c=kappa)
+    wires = paper_wires(config) + ["body.com_pos -> laps.pos", "body.com_vel -> speed.v", "speed.speed -> avg.u"]
+    wires += ["speed.speed -> mix.a", "avg.y -> mix.b"]
+    circuit = Circuit(blocks, wires, constants={"cpg.z": ns["Z_STABLE"], "plasticity.mu": 0.0})
+    eager, fused = _runs(circuit, 3, 4.0, 0.01, ["laps.laps", "mix.out", "body.com_pos"], every=40, chunk=40)
+    _assert_close(eager, fused)
+
+
+class Ticker(Block):
+    """An event every ``period`` steps (a discrete step counter), with the count as its value."""
+
+    has_update = True
+
+    def __init__(self, period: torch.Tensor) -> None:
+        super().__init__()
+        register_parameters(self, 1, period=period)
+        self.state_ports = (Port("n", (1,), discrete=True),)
+        self.output_ports = (Port("n", (1,), feedthrough=False),)
+
+    def state_output(self, state):
+        return {"n": state["n"]}
+
+    def update(self, before, after, inputs_before, inputs_after, t, dt):
+        n = before["n"] + 1
+        tick = torch.remainder(n, self.period)[:, 0] == 0
+        return {"n": n}, {"tick": Event(tick, (t + dt).expand(n.shape[0]), n)}
+
+
+@pytest.mark.parametrize("slots", [5, 2])
+def test_fused_events_are_neither_lost_nor_duplicated(slots):
+    """Chunks of 5 steps: system 0 has an event in every step (5 per chunk: all the slots, or more
+    than 2 slots hold, when the chunk is stepped again eagerly), system 1 at each chunk's last step,
+    system 2 every 7 steps, across chunk ends."""
+    periods = torch.tensor([1.0, 5.0, 7.0], dtype=torch.float64)
+    circuit = Circuit({"tick": Ticker(periods), "osc": Oscillator()}, constants={"osc.f": 0.0})
+    eager, fused = _runs(circuit, 3, 0.6, 0.01, ["tick.n", "osc.q"], every=10, chunk=5, event_slots=slots)
+    _assert_close(eager, fused)
+    ticks = fused.events["tick.tick"]
+    for b, period in enumerate(periods.tolist()):
+        n = torch.as_tensor(ticks.of(b).values)[:, 0]
+        assert n.tolist() == [period * k for k in range(1, int(60 // period) + 1)]
+
+
+def test_fused_float32_state():
+    circuit = Circuit({"osc": Oscillator(omega=torch.tensor([1.0, 3.0]))}, constants={"osc.f": 0.0})
+    state = circuit.initial_state(2, dtype=torch.float32)
+    runs = [
+        Simulator(circuit, 0.01, record=["osc.q"], every=50, compile=c, progress=False).run(state, 2.0)
+        for c in (False, "fused")
+    ]
+    assert runs[1].records["osc", "q"].dtype == torch.float32
+    torch.testing.assert_close(runs[1].records["osc", "q"], runs[0].records["osc", "q"], rtol=0, atol=1e-5)
+
+
+class Cumulative(Block):
+    """A block using an operation the fusion does not lower (a cumulative sum)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.state_ports = (Port("x", (3,)),)
+
+    def derivative(self, state, inputs):
+        return {"x": torch.cumsum(state["x"], dim=1)}
+
+
+def test_an_unsupported_operation_is_named():
+    circuit = Circuit({"c": Cumulative()})
+    sim = Simulator(circuit, 0.01, progress=False)
+    yc, yd = circuit.pack(circuit.initial_state(2))
+    with pytest.raises(FusionError, match="cumsum"):
+        FusedStepper(sim.step, lambda yc, yd: (), circuit, yc, yd, [], 4, 0.01)
