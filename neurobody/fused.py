@@ -567,7 +567,7 @@ class FusedStepper:
             self.real_sizes[v_type] = self.real_sizes.get(v_type, 0) + self.slots * width
         self.real_sizes[self.dtype] = self.real_sizes.get(self.dtype, 0) + sum(math.prod(s) for s in self.read_shapes)
         source = self._source(g_step, g_read, yc1, yd1, one, dt)
-        self.source_lines = source.count("\n")
+        self.source = source
         self.lib = _build(source)
         self.fn = self.lib.nb_chunk
         self.fn.restype = None
