@@ -12,10 +12,11 @@ with a control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration
 changing load hits both alike; the ratio is the median over rounds. Goal: closed loop >= 0.5 of
 raw physics at batch 32.
 
-    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--profile]
+    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--fused] [--profile]
 
 ``--compile`` also runs the closed loop with ``Simulator(compile=True)`` (torch.compile of the
-neural chunk) and reports the compile time (the first simulated second). ``--profile`` prints
+neural chunk), ``--fused`` with ``Simulator(compile="fused")`` (the step as one C++ loop), each
+with its compile time (the first simulated second). ``--profile`` prints
 where the eager closed loop's time goes at batch 32 (cProfile). Torch runs with one intra-op
 thread: its OpenMP workers otherwise spin against MuJoCo's batch threads (the closed loop ran 4x
 slower with two torch threads on the 2-core machine).
@@ -68,7 +69,7 @@ class RawStepping:
 class ClosedLoop:
     """The full architecture around ``make(batch)``, run on from where it stopped."""
 
-    def __init__(self, make, batch: int, compile: bool = False):
+    def __init__(self, make, batch: int, compile: bool | str = False):
         body = make(batch=batch)
         learning = torch.ones(batch, dtype=torch.float64)
         config = PaperConfig(performance="speed", tau=TAU, period=PERIOD * TAU, speed_scale=10.0, learning=learning)
@@ -133,12 +134,16 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="alternating rounds per measurement")
     parser.add_argument("--seconds", type=float, default=1.0, help="wall-clock seconds per round and side")
     parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd closed loop")
+    parser.add_argument("--fused", action="store_true", help="also time the closed loop with the fused stepper")
+    parser.add_argument("--batches", default="1,32")
+    parser.add_argument("--bodies", default="swimmer,quadruped")
     parser.add_argument("--profile", action="store_true", help="cProfile the eager closed loop at batch 32")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, mujoco {mujoco.__version__}, 1 torch thread, {os.cpu_count()} CPUs")
-    for name, make in (("swimmer", swimmer_body), ("quadruped", quadruped_body)):
-        for batch in (1, 32):
+    makers = {"swimmer": swimmer_body, "quadruped": quadruped_body}
+    for name, make in ((n, makers[n]) for n in args.bodies.split(",")):
+        for batch in (int(b) for b in args.batches.split(",")):
             loop = ClosedLoop(make, batch)
             raw = RawStepping(loop.body.model, batch, round(CONTROL_STEPS * DT / loop.body.physics_dt))
             eager = compare(raw, loop, args.rounds, args.seconds)
@@ -146,13 +151,14 @@ def main() -> None:
                 f"{name:9s} B={batch:2d}  raw {eager['raw'] / 1e3:6.1f} k steps/s  closed loop (eager)"
                 f" {eager['loop'] / 1e3:6.1f} k steps/s  ratio {eager['ratio']:.2f}"
             )
-            if args.compile:
-                compiled = ClosedLoop(make, batch, compile=True)
-                fast = compare(raw, compiled, args.rounds, args.seconds)
-                line += (
-                    f"  | compiled {fast['loop'] / 1e3:6.1f} k steps/s ratio {fast['ratio']:.2f}"
-                    f" (first second {compiled.first_second:.0f} s)"
-                )
+            for wanted, compile, label in ((args.compile, True, "compiled"), (args.fused, "fused", "fused")):
+                if wanted:
+                    compiled = ClosedLoop(make, batch, compile=compile)
+                    fast = compare(raw, compiled, args.rounds, args.seconds)
+                    line += (
+                        f"  | {label} {fast['loop'] / 1e3:6.1f} k steps/s ratio {fast['ratio']:.2f}"
+                        f" (first second {compiled.first_second:.0f} s)"
+                    )
             print(line, flush=True)
             if args.profile and batch == 32:
                 print(profile(loop, 2.0), flush=True)

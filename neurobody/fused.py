@@ -127,8 +127,17 @@ ELEMENTWISE: dict = {
     aten.cosh.default: lambda a: f"std::cosh({a})",
     aten.atan.default: lambda a: f"std::atan({a})",
     aten.atan2.default: lambda a, b: f"std::atan2({a}, {b})",
+    aten.asin.default: lambda a: f"std::asin({a})",
+    aten.acos.default: lambda a: f"std::acos({a})",
+    aten.erf.default: lambda a: f"std::erf({a})",
+    aten.log2.default: lambda a: f"std::log2({a})",
+    aten.log10.default: lambda a: f"std::log10({a})",
+    aten.exp2.default: lambda a: f"std::exp2({a})",
     aten.floor.default: lambda a: f"std::floor({a})",
     aten.ceil.default: lambda a: f"std::ceil({a})",
+    aten.trunc.default: lambda a: f"std::trunc({a})",
+    aten.round.default: lambda a: f"std::nearbyint({a})",  # half to even, as torch.round
+    aten.relu.default: lambda a: f"nb_max({a}, 0)",
     aten.sigmoid.default: lambda a: f"nb_sigmoid({a})",
     aten.pow.Tensor_Scalar: lambda a, b: f"({a} * {a})" if b == "2.0" or b == "INT64_C(2)" else f"std::pow({a}, {b})",
     aten.pow.Tensor_Tensor: lambda a, b: f"std::pow({a}, {b})",
@@ -227,7 +236,11 @@ class _Emitter:
             return args[1] if args[0] else args[2]
         if dtype not in _CTYPES:
             raise FusionError(f"dtype {dtype} of {op} is not supported by the fused step")
-        code = ELEMENTWISE[op](*(_c(a) for a in args), **kwargs)
+        # a floating result is computed in its dtype, as torch promotes (an integer division too)
+        promote = dtype.is_floating_point
+        code = ELEMENTWISE[op](
+            *(_cast(a, dtype) if promote and _dtype_of(a) != dtype else _c(a) for a in args), **kwargs
+        )
         return self.var(dtype, f"({_CTYPES[dtype]})({code})", args)
 
 
@@ -296,6 +309,20 @@ class _Lowering:
             return x if x.dtype == dtype else self.em.var(dtype, _cast(x, dtype), (x,))
         return torch.tensor(x, dtype=_dtype_of(x)).to(dtype).item()
 
+    def matmul(self, a: np.ndarray, b: np.ndarray, dtype: torch.dtype) -> np.ndarray:
+        """``a @ b`` of ``[..., n, k]`` and ``[..., k, m]`` (batch dimensions alike), sums unrolled."""
+        lead = a.shape[:-2]
+        a, b = a.reshape((-1,) + a.shape[-2:]), b.reshape((-1,) + b.shape[-2:])
+        out = np.empty((a.shape[0], a.shape[1], b.shape[2]), dtype=object)
+        for q, i, j in np.ndindex(*out.shape):
+            s = self.em.elem(aten.mul.Tensor, (a[q, i, 0], b[q, 0, j]), dtype)
+            for k in range(1, a.shape[2]):
+                s = self.em.elem(
+                    aten.add.Tensor, (s, self.em.elem(aten.mul.Tensor, (a[q, i, k], b[q, k, j]), dtype)), dtype
+                )
+            out[q, i, j] = s
+        return out.reshape(lead + out.shape[1:])
+
     def call(self, node, args, kwargs):
         op = node.target
         em = self.em
@@ -353,6 +380,14 @@ class _Lowering:
             index = [slice(None)] * a.ndim
             index[dim % a.ndim] = slice(start, end, step)
             return a[tuple(index)]
+        if op is aten.index.Tensor:
+            a = _array(args[0])
+            index = tuple(slice(None) if i is None else _constant_index(i, node) for i in args[1])
+            return a[index].reshape(shape)
+        if op is aten.index_select.default:
+            return np.take(_array(args[0]), _constant_index(args[2], node), axis=args[1]).reshape(shape)
+        if op is aten.flip.default:
+            return np.flip(_array(args[0]), axis=tuple(args[1]))
         if op is aten.select.int:
             a = _array(args[0])
             return np.take(a, args[2], axis=args[1] % a.ndim)
@@ -408,20 +443,18 @@ class _Lowering:
                 return em.elem(aten.sqrt.default, (s,), dtype)
 
             return _reduce(a, dims, keepdim, norm).reshape(shape)
-        if op in (aten.bmm.default, aten.mm.default):
+        if op in (aten.bmm.default, aten.mm.default, aten.mv.default, aten.dot.default):
             a, b = _array(args[0]), _array(args[1])
-            dtype = val.dtype
-            batched = a.reshape((-1,) + a.shape[-2:]), b.reshape((-1,) + b.shape[-2:])
-            out = np.empty((batched[0].shape[0], a.shape[-2], b.shape[-1]), dtype=object)
-            for q in range(out.shape[0]):
-                for i in range(out.shape[1]):
-                    for j in range(out.shape[2]):
-                        s = em.elem(aten.mul.Tensor, (batched[0][q, i, 0], batched[1][q, 0, j]), dtype)
-                        for k in range(1, a.shape[-1]):
-                            p = em.elem(aten.mul.Tensor, (batched[0][q, i, k], batched[1][q, k, j]), dtype)
-                            s = em.elem(aten.add.Tensor, (s, p), dtype)
-                        out[q, i, j] = s
-            return out.reshape(shape)
+            a = a if a.ndim > 1 else a[None, :]
+            b = b if b.ndim > 1 else b[:, None]
+            return self.matmul(a, b, val.dtype).reshape(shape)
+        if op is aten.addmm.default:
+            bias, a, b = (_array(x) for x in args[:3])
+            beta, alpha = kwargs.get("beta", 1), kwargs.get("alpha", 1)
+            if beta != 1 or alpha != 1:
+                raise FusionError(f"addmm with beta={beta}, alpha={alpha} is not supported by the fused step")
+            product = self.matmul(a, b, val.dtype)
+            return self._elementwise(aten.add.Tensor, node, (np.broadcast_to(bias, product.shape), product), {})
         if op in (
             aten.zeros_like.default,
             aten.ones_like.default,
@@ -441,9 +474,23 @@ class _Lowering:
         raise FusionError(f"the fused step does not support the operation {op} (node {node.name})")
 
 
+def _constant_index(index: np.ndarray, node) -> np.ndarray:
+    """An index array whose entries are all known (indexing by a state value is not lowered)."""
+    flat = _array(index).reshape(-1)
+    if any(isinstance(i, Sym) for i in flat):
+        raise FusionError(f"the fused step cannot index by a value computed in the step (node {node.name})")
+    return np.asarray(flat.tolist(), dtype=np.int64).reshape(_array(index).shape)
+
+
 def _fake_free(args):
     """Arguments for a creation operation run for real: arrays become zeros of their shape."""
     return [torch.zeros(a.shape, dtype=torch.float64) if isinstance(a, np.ndarray) else a for a in args]
+
+
+#: the compiler's options ($NEUROBODY_CXXFLAGS replaces them): IEEE arithmetic (no fast-math), and
+#: register allocation and partial-redundancy elimination cheaper than -O2's, which on a step of
+#: thousands of statements spend most of the compile (a quadruped's step: 36 s of CPU at -O2)
+CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-tree-pre", "-fira-region=one", "-fira-algorithm=priority"]
 
 
 def compiler() -> str | None:
@@ -460,7 +507,7 @@ def _build(source: str) -> ctypes.CDLL:
     cxx = compiler()
     if cxx is None:
         raise FusionError("the fused step needs a C++ compiler (set $CXX): none of c++, g++, clang++ was found")
-    flags = ["-O2", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC"]
+    flags = os.environ.get("NEUROBODY_CXXFLAGS", " ".join(CXXFLAGS)).split() + ["-std=c++17", "-shared", "-fPIC"]
     key = hashlib.sha256((cxx + " ".join(flags) + source).encode()).hexdigest()[:24]
     folder = _cache_dir()
     folder.mkdir(parents=True, exist_ok=True)

@@ -118,6 +118,9 @@ class Simulator:
         self.loop = bool(loop) or compile == "fused"
         self.event_slots = int(event_slots)
         self._compiled = None
+        # the fused step also reads the held body's command at the end of a chunk (an eager
+        # evaluation of the circuit costs a millisecond, a control step's worth of neural steps)
+        self._held_command: Tensor | None = None
         self._event_specs: dict[str, tuple[int, torch.dtype, torch.dtype]] = {}
         self.body = body
         self._command = PortRef(body_block, BODY_INPUT)
@@ -230,7 +233,7 @@ class Simulator:
             try:
                 self._compiled = FusedStepper(
                     self.step,
-                    lambda yc, yd: self.circuit.read(self.record_keys, yc, yd).values(),
+                    self._fused_reads,
                     self.circuit,
                     yc,
                     yd,
@@ -258,14 +261,30 @@ class Simulator:
             self._compiled = torch.compile(fn, dynamic=False, options=options)
         return self._compiled
 
+    def _fused_reads(self, yc: Tensor, yd: Tensor) -> list[Tensor]:
+        """What the fused step returns at the end of a chunk: the recorded values and, in a
+        co-simulation, the held body's command."""
+        reads = list(self.circuit.read(self.record_keys, yc, yd).values())
+        return reads + ([self.circuit.input_value(self._command, yc, yd)] if self.body is not None else [])
+
+    def _command_value(self, yc: Tensor, yd: Tensor) -> Tensor:
+        """The held body's command at ``(yc, yd)``, the end of the last chunk."""
+        if self._held_command is not None:
+            return self._held_command
+        return self.circuit.input_value(self._command, yc, yd)
+
     def _chunk(self, yc: Tensor, yd: Tensor, t_start: float, n: int) -> tuple:
         """One chunk of ``n`` steps: the new state, the event rows ``(name, batch, time, values)``
         in step order (then batch order), the recorded values at the end (``None``: not read)
         and whether the state stayed finite."""
         t = torch.tensor(t_start, dtype=torch.float64)
+        self._held_command = None
         if self.loop:
             advance = self._advance_fn(n, yc, yd)
             yc_new, yd_new, events, samples, finite = advance(yc, yd, t, torch.tensor(n, dtype=torch.int64))
+            if isinstance(advance, FusedStepper) and self.body is not None:
+                *samples, command = samples
+                self._held_command = command.clone()
             # the most events of each kind a system had (one small op for all kinds: per chunk, it counts)
             most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
             if all(m <= self.event_slots for m in most):
@@ -358,7 +377,7 @@ class Simulator:
                     self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
                 if self.body is not None:
                     # a body that fails here leaves the last state at t_start, where the records end
-                    self.body.advance(self.circuit.input_value(self._command, yc_new, yd_new), n * self.dt)
+                    self.body.advance(self._command_value(yc_new, yd_new), n * self.dt)
                 yc, yd = yc_new, yd_new
                 done += n
                 for name, b_idx, t, v in rows:

@@ -73,8 +73,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-#: steps per call: a looped chunk compiles one step whatever its length; an unrolled one compiles
-#: every step of it (minutes at 4 steps)
+#: steps per call: a fused or looped chunk compiles one step whatever its length; an unrolled one
+#: compiles every step of it (minutes at 4 steps)
 LOOP_CHUNK, UNROLLED_CHUNK = 1000, 2
 
 
@@ -84,7 +84,7 @@ def add_stepping_arguments(p) -> None:
     p.add_argument(
         "--unrolled",
         action="store_true",
-        help="compile unrolled chunks instead of one looped step (the engine's first stepper; slower)",
+        help="torch.compile unrolled chunks instead of the fused step (the engine's first stepper; slower)",
     )
     p.add_argument(
         "--chunk",
@@ -96,11 +96,11 @@ def add_stepping_arguments(p) -> None:
 
 
 def stepping(args) -> dict:
-    """The simulator options of :func:`add_stepping_arguments`: by default a compiled
-    ``while_loop`` of single steps (inductor's C++ wrapper keeps the loop out of Python)."""
+    """The simulator options of :func:`add_stepping_arguments`: by default the fused step (the
+    circuit's step as one C++ loop over systems and steps, compiled in seconds)."""
     loop = not args.unrolled
     return {
-        "compile": False if args.eager else "cpp_wrapper",
+        "compile": False if args.eager else ("fused" if loop else "cpp_wrapper"),
         "loop": loop,
         "chunk": args.chunk or (LOOP_CHUNK if loop else UNROLLED_CHUNK),
         "progress": not args.no_progress,
