@@ -244,9 +244,10 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> argparse.Names
     p.add_argument("--frame-every", type=int, default=2, help="render every this many control steps")
     p.add_argument("--no-video", action="store_true", help="skip rendering (frames and MP4)")
     p.add_argument(
-        "--compile",
-        action="store_true",
-        help="torch.compile the neural steps (closed loop about 1.7x faster at batch 32; 0.5-1 min to compile)",
+        "--stepping",
+        choices=["fused", "eager", "compile"],
+        default="fused",
+        help="the neural steps: fused into one C++ loop (seconds to compile), eager, or torch.compile'd",
     )
     args = p.parse_args(argv)
     if args.seeds < 2 or args.seeds % 2:
@@ -254,6 +255,10 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> argparse.Names
     if args.every % args.control_steps:
         p.error("--every must be a multiple of --control-steps")
     return args
+
+
+#: Simulator(compile=...) of each --stepping
+_COMPILE = {"fused": "fused", "eager": False, "compile": True}
 
 
 def _explore(robot: Robot, args, config: PaperConfig) -> tuple[dict, TensorDict, list]:
@@ -279,7 +284,7 @@ def _explore(robot: Robot, args, config: PaperConfig) -> tuple[dict, TensorDict,
         control_steps=args.control_steps,
         body=body,
         progress=False,
-        compile=args.compile,
+        compile=_COMPILE[args.stepping],
     )
     state = circuit.initial_state(batch)
     checkpoints = [_Checkpoint(0, state.clone(), body.get_state())]
@@ -353,7 +358,13 @@ def _replay(
         render = replace(render, start=first * dt)
     tracer = _Tracer(body, behaviour.system, robot, joints + list(robot.second_joints), render)
     sim = Simulator(
-        context["circuit"], dt, record=REPLAY_KEYS, every=cs, control_steps=cs, body=tracer, compile=args.compile
+        context["circuit"],
+        dt,
+        record=REPLAY_KEYS,
+        every=cs,
+        control_steps=cs,
+        body=tracer,
+        compile=_COMPILE[args.stepping],
     )
     run = sim.run(ckpt.state, (end - ckpt.step) * dt, t0=ckpt.step * dt)
     # the replay must retrace the exploration: compare E at the exploration's samples
