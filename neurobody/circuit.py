@@ -484,17 +484,12 @@ class Circuit(nn.Module):
         batch = batch_of(yc)
         out = []
         for slots, y in ((self._cont, yc), (self._disc, yd)):
-            if any(s.block == block and s.port in values for s in slots):
-                parts = _split(y, [s.size for s in slots])
-                y = _join(
-                    [
-                        values[s.port].reshape(batch, s.size).to(y) if s.block == block and s.port in values else p
-                        for s, p in zip(slots, parts, strict=True)
-                    ],
-                    batch,
-                    y.dtype,
-                    y.device,
-                )
+            mine = [s for s in slots if s.block == block and s.port in values]
+            if mine:
+                # a copy with the rows replaced: called every control step, so no split and join
+                y = y.clone()
+                for s in mine:
+                    y[s.offset : s.offset + s.size] = values[s.port].reshape(batch, s.size).t().to(y)
             out.append(y)
         return out[0], out[1]
 
