@@ -2,7 +2,7 @@
 
 Inductor compiles a step well, but its wrapper allocates every intermediate buffer of the step
 anew each iteration of a ``while_loop``; on the paper's circuit at batch 8 that overhead was 87%
-of a step. Here the step is traced once (``make_fx``, one system, every buffer of the circuit an
+of a step (issue 9's profile). Here the step is traced once (``make_fx``, one system, every buffer of the circuit an
 input) into aten operations, and each tensor of the trace is expanded into its elements: the
 per-unit sizes are tiny (3 muscles, 6 afferents), so a step becomes straight-line scalar code,
 and a sum over units an unrolled sum. That code is emitted as the body of
@@ -12,7 +12,7 @@ and a sum over units an unrolled sum. That code is emitted as the body of
         store its state; evaluate the recorded ports
 
 compiled with the system's C++ compiler and called through ``ctypes``: nothing is allocated per
-step and the state stays in registers. Any circuit of blocks takes this path, a user's own blocks
+step and the state stays in local variables. Any circuit of blocks takes this path, a user's own blocks
 included, as long as its step uses the aten operations in :data:`ELEMENTWISE` and the shape
 operations below (an unsupported one raises :class:`FusionError`, naming it); nothing in it knows
 the paper's circuit. Requirements that tracing imposes: blocks never mix systems (the trace is of
@@ -200,17 +200,17 @@ class _Emitter:
 
     def __init__(self, prefix: str) -> None:
         self.lines: list[tuple[str, str, list[str]]] = []  # name, statement, the names it reads
-        self.known: dict[str, Sym] = {}
+        self.known: dict[tuple[torch.dtype, str], Sym] = {}
         self.prefix = prefix
 
     def var(self, dtype: torch.dtype, code: str, reads: Sequence) -> Sym:
-        statement = f"{_CTYPES[dtype]} {{}} = {code};"
-        if statement in self.known:
-            return self.known[statement]
-        name = f"{self.prefix}{len(self.lines)}"
-        self.lines.append((name, "const " + statement.format(name), [x.code for x in reads if isinstance(x, Sym)]))
-        self.known[statement] = Sym(name, dtype)
-        return self.known[statement]
+        """A new variable ``= code`` (or the one already holding it)."""
+        if (dtype, code) not in self.known:
+            name = f"{self.prefix}{len(self.lines)}"
+            statement = f"const {_CTYPES[dtype]} {name} = {code};"
+            self.lines.append((name, statement, [x.code for x in reads if isinstance(x, Sym)]))
+            self.known[dtype, code] = Sym(name, dtype)
+        return self.known[dtype, code]
 
     def live(self, results) -> list[str]:
         """The statements that ``results`` (scalars) depend on, in order."""
@@ -470,7 +470,7 @@ class _Lowering:
             aten.arange.default,
             aten.arange.start,
         ):
-            return _constant_array(op(*_fake_free(args), **kwargs))
+            return _constant_array(op(*_like(node, args), **kwargs))
         raise FusionError(f"the fused step does not support the operation {op} (node {node.name})")
 
 
@@ -482,14 +482,17 @@ def _constant_index(index: np.ndarray, node) -> np.ndarray:
     return np.asarray(flat.tolist(), dtype=np.int64).reshape(_array(index).shape)
 
 
-def _fake_free(args):
-    """Arguments for a creation operation run for real: arrays become zeros of their shape."""
-    return [torch.zeros(a.shape, dtype=torch.float64) if isinstance(a, np.ndarray) else a for a in args]
+def _like(node, args) -> list:
+    """Arguments for a creation operation run for real: arrays become zeros of their shape and dtype."""
+    return [
+        torch.zeros(a.shape, dtype=node.args[i].meta["val"].dtype) if isinstance(a, np.ndarray) else a
+        for i, a in enumerate(args)
+    ]
 
 
 #: the compiler's options ($NEUROBODY_CXXFLAGS replaces them): IEEE arithmetic (no fast-math), and
 #: register allocation and partial-redundancy elimination cheaper than -O2's, which on a step of
-#: thousands of statements spend most of the compile (a quadruped's step: 36 s of CPU at -O2)
+#: thousands of statements spend most of the compile (a quadruped's step: 36 s of CPU at -O2, 21 s)
 CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-tree-pre", "-fira-region=one", "-fira-algorithm=priority"]
 
 
@@ -559,7 +562,6 @@ class FusedStepper:
             raise FusionError(f"the fused step supports float64 and float32 states, not {self.dtype}")
         batch = yc.shape[-1]
         per_system = circuit.per_system_buffers(batch)
-        self.per_system = per_system
         self.batched = [name in per_system for name, _ in _named_buffers(circuit)]
         # where each buffer lives: read anew at each call (circuit.to(dtype) replaces them)
         self.buffer_slots = []
@@ -592,8 +594,6 @@ class FusedStepper:
         try:
             g_step = make_fx(traced_step, tracing_mode="fake")(yc1, yd1, t, *one)
             g_read = make_fx(traced_read, tracing_mode="fake")(yc1, yd1, *one)
-        except FusionError:
-            raise
         except Exception as error:  # a data-dependent branch, an op fake tensors cannot run
             raise FusionError(f"the step could not be traced for fusion: {type(error).__name__}: {error}") from error
         outs = _outputs(g_step)

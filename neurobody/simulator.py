@@ -4,9 +4,11 @@ The hot path is a *chunk*: many steps advanced by one call of a pure tensor func
 overhead is paid per chunk, not per step, and the chunk can be compiled with ``torch.compile``
 (``compile=True``). Two chunk functions: :meth:`Simulator.advance` unrolls its steps (the compiled
 graph, and the compile time, grow with the chunk), :meth:`Simulator.advance_loop` runs them in a
-``while_loop`` (one step is compiled, and a chunk of any length runs inside one compiled call:
-what long runs of small batches need). Between chunks the simulator takes the samples that are
-due, collects events, checks that the state is finite, updates the progress bar, and every
+``while_loop`` (one step is compiled, and a chunk of any length runs inside one compiled call).
+The fast path of long runs, ``compile="fused"``, replaces the latter by one C++ loop over systems
+and steps generated from the traced step (:class:`~neurobody.fused.FusedStepper`), with the same
+results and event slots. Between chunks the simulator takes the samples that are due, collects
+events, checks that the state is finite, updates the progress bar, and every
 ``checkpoint_seconds`` saves the state and events of a streamed run.
 """
 
