@@ -29,6 +29,7 @@ import hashlib
 import math
 import operator
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -511,18 +512,21 @@ def _build(source: str) -> ctypes.CDLL:
     if cxx is None:
         raise FusionError("the fused step needs a C++ compiler (set $CXX): none of c++, g++, clang++ was found")
     flags = os.environ.get("NEUROBODY_CXXFLAGS", " ".join(CXXFLAGS)).split() + ["-std=c++17", "-shared", "-fPIC"]
-    key = hashlib.sha256((cxx + " ".join(flags) + source).encode()).hexdigest()[:24]
+    # -march=native: the library is this machine's
+    key = hashlib.sha256((platform.node() + cxx + " ".join(flags) + source).encode()).hexdigest()[:24]
     folder = _cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"step_{key}.so"
     if not lib.exists():
-        src = folder / f"step_{key}.cpp"
+        # names of this process's own: another may be compiling the same step
+        src = folder / f"step_{key}.{os.getpid()}.cpp"
         src.write_text(source)
-        tmp = folder / f"step_{key}.{os.getpid()}.so"
+        tmp = src.with_suffix(".so")
         done = subprocess.run([cxx, *flags, str(src), "-o", str(tmp)], capture_output=True, text=True)
         if done.returncode:
             raise FusionError(f"compiling the fused step failed ({cxx}):\n{done.stderr[-4000:]}")
         os.replace(tmp, lib)
+        src.unlink()
     return ctypes.CDLL(str(lib))
 
 

@@ -415,6 +415,10 @@ class Simulator:
         """The events the circuit emits and their widths, from one probe step."""
         _, _, events = self.step(yc, yd, torch.tensor(t0, dtype=torch.float64))
         self._event_specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
+        if self.compile == "fused":
+            # fuse now, before the run's description is written: a step that cannot be fused
+            # runs, and is recorded, as compile="cpp_wrapper"
+            self._advance_fn(self.chunk, yc, yd)
         return {name: spec[0] for name, spec in self._event_specs.items()}
 
     def _fail(self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int) -> None:
