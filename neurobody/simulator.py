@@ -245,7 +245,7 @@ class Simulator:
                 )
             except FusionError as error:
                 warnings.warn(f"{error}; stepping with loop=True, compile='cpp_wrapper' instead", stacklevel=3)
-                self.compile = "cpp_wrapper"
+                self.compile, self._compiled = "cpp_wrapper", None
         if self.loop:
             if not self.compile:
                 return self.advance_loop
