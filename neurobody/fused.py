@@ -491,10 +491,15 @@ def _like(node, args) -> list:
     ]
 
 
-#: the compiler's options ($NEUROBODY_CXXFLAGS replaces them): IEEE arithmetic (no fast-math), and
-#: register allocation and partial-redundancy elimination cheaper than -O2's, which on a step of
-#: thousands of statements spend most of the compile (a quadruped's step: 36 s of CPU at -O2, 21 s)
-CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-tree-pre", "-fira-region=one", "-fira-algorithm=priority"]
+#: the compiler's options ($NEUROBODY_CXXFLAGS replaces them): IEEE arithmetic but for divisions
+#: by one value, done as products with its reciprocal (a parameter divides dozens of terms of a
+#: step; results move by rounding only: 1e-14 over 2000 steps of the paper's circuit), and no
+#: floating-point traps to preserve (which frees if-conversion). About 10-20% faster at batch 8
+CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-freciprocal-math"]
+#: added for a step of more statements than LARGE_STEP: cheaper register allocation and no
+#: partial-redundancy elimination, which at -O2 take most of the compile (a quadruped's step of
+#: 27,000 statements: 36 s of CPU at -O2, 21 s with these)
+LARGE_STEP, LARGE_STEP_FLAGS = 10_000, ["-fno-tree-pre", "-fira-region=one", "-fira-algorithm=priority"]
 
 
 def compiler() -> str | None:
@@ -511,7 +516,8 @@ def _build(source: str) -> ctypes.CDLL:
     cxx = compiler()
     if cxx is None:
         raise FusionError("the fused step needs a C++ compiler (set $CXX): none of c++, g++, clang++ was found")
-    flags = os.environ.get("NEUROBODY_CXXFLAGS", " ".join(CXXFLAGS)).split() + ["-std=c++17", "-shared", "-fPIC"]
+    flags = CXXFLAGS + (LARGE_STEP_FLAGS if source.count(";") > LARGE_STEP else [])
+    flags = os.environ.get("NEUROBODY_CXXFLAGS", " ".join(flags)).split() + ["-std=c++17", "-shared", "-fPIC"]
     # -march=native: the library is this machine's
     key = hashlib.sha256((platform.node() + cxx + " ".join(flags) + source).encode()).hexdigest()[:24]
     folder = _cache_dir()
