@@ -9,14 +9,14 @@ one control step at a time with constant controls, positions and velocities comp
 call, as :meth:`MujocoBody.advance` does. The closed loop is :class:`~neurobody.simulator.Simulator`
 with a control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration recipes' records
 (``recipes/robot_explore.py``). The two alternate in short rounds, so that a shared machine's
-changing load hits both alike; the ratio is the median over rounds. Goal: closed loop >= 0.5 of
-raw physics at batch 32.
+changing load hits both alike; the ratio is the median over rounds. Goal (issue 9): the fused
+closed loop >= 0.8 of raw physics at batch 32.
 
-    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--fused] [--profile]
+    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--profile]
 
-``--compile`` also runs the closed loop with ``Simulator(compile=True)`` (torch.compile of the
-neural chunk), ``--fused`` with ``Simulator(compile="fused")`` (the step as one C++ loop), each
-with its compile time (the first simulated second). ``--profile`` prints
+The closed loop runs eagerly and with ``Simulator(compile="fused")`` (the step as one C++ loop,
+the robot recipe's default); ``--compile`` also with ``Simulator(compile=True)`` (torch.compile
+of the neural chunk); each compiled one with its compile time (the first simulated second). ``--profile`` prints
 where the eager closed loop's time goes at batch 32 (cProfile). Torch runs with one intra-op
 thread: its OpenMP workers otherwise spin against MuJoCo's batch threads (the closed loop ran 4x
 slower with two torch threads on the 2-core machine).
@@ -134,7 +134,6 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="alternating rounds per measurement")
     parser.add_argument("--seconds", type=float, default=1.0, help="wall-clock seconds per round and side")
     parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd closed loop")
-    parser.add_argument("--fused", action="store_true", help="also time the closed loop with the fused stepper")
     parser.add_argument("--batches", default="1,32")
     parser.add_argument("--bodies", default="swimmer,quadruped")
     parser.add_argument("--profile", action="store_true", help="cProfile the eager closed loop at batch 32")
@@ -151,7 +150,7 @@ def main() -> None:
                 f"{name:9s} B={batch:2d}  raw {eager['raw'] / 1e3:6.1f} k steps/s  closed loop (eager)"
                 f" {eager['loop'] / 1e3:6.1f} k steps/s  ratio {eager['ratio']:.2f}"
             )
-            for wanted, compile, label in ((args.compile, True, "compiled"), (args.fused, "fused", "fused")):
+            for wanted, compile, label in ((True, "fused", "fused"), (args.compile, True, "compiled")):
                 if wanted:
                     compiled = ClosedLoop(make, batch, compile=compile)
                     fast = compare(raw, compiled, args.rounds, args.seconds)

@@ -20,6 +20,10 @@ one), and a step's Python control flow does not depend on tensor values.
 
 Events are kept as :meth:`~neurobody.simulator.Simulator.advance_loop` keeps them: the first
 ``slots`` of each kind per system and chunk, with their step index, and the count.
+
+The compiled libraries are kept by the hash of their source in ``$NEUROBODY_CACHE/fused`` (by
+default in the temporary folder), so a circuit compiles once per machine; ``$CXX`` and
+``$NEUROBODY_CXXFLAGS`` choose the compiler and its options.
 """
 
 from __future__ import annotations
