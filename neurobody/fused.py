@@ -583,9 +583,9 @@ class FusedStepper:
             owner, _, leaf = name.rpartition(".")
             self.buffer_slots.append((circuit.get_submodule(owner) if owner else circuit, leaf))
         self.buffer_specs = [(b.shape, b.dtype) for _, b in _named_buffers(circuit)]
-        self._seen: list[Tensor] | None = None
         self._results: list | None = None
         self.shapes = (tuple(yc.shape), tuple(yd.shape))
+        self._buffers: list[Tensor] = []
         self._pointers: list[int] = []
         self.batch = batch
         one = [b[:1] if batched else b for (_, b), batched in zip(_named_buffers(circuit), self.batched, strict=True)]
@@ -633,6 +633,7 @@ class FusedStepper:
         self.fn = self.lib.nb_chunk
         self.fn.restype = None
         self.fn.argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_double, ctypes.POINTER(ctypes.c_void_p)]
+        self.refresh()
 
     def _source(self, g_step, g_read, yc1, yd1, buffers, dt: float) -> str:
         T = _CTYPES[self.dtype]
@@ -737,17 +738,17 @@ class FusedStepper:
         decides the buffers held per system)."""
         return yc.dtype == self.dtype and yc.shape[-1] == self.batch
 
-    def _buffer_pointers(self) -> list[int]:
-        """The buffers' addresses, checked again only when a buffer was replaced (``.to()``)."""
+    def refresh(self) -> None:
+        """Read the buffers' addresses again (the simulator does at the start of every run:
+        ``circuit.to(dtype)`` may have replaced them; values changed in place need nothing)."""
         current = [module._buffers[leaf] for module, leaf in self.buffer_slots]
-        if self._seen is None or any(a is not b for a, b in zip(current, self._seen, strict=True)):
-            for buf, (shape, dtype), (_, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
-                if buf.shape != shape or buf.dtype != dtype or not buf.is_contiguous():
-                    raise FusionError(
-                        f"buffer {leaf} is now {tuple(buf.shape)} {buf.dtype}, fused as {tuple(shape)} {dtype}"
-                    )
-            self._seen, self._pointers = current, [b.data_ptr() for b in current]
-        return self._pointers
+        for buf, (shape, dtype), (_, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
+            if buf.shape != shape or buf.dtype != dtype or not buf.is_contiguous():
+                raise FusionError(
+                    f"buffer {leaf} is now {tuple(buf.shape)} {buf.dtype}, fused as {tuple(shape)} {dtype}"
+                )
+        # the tensors are kept, so that the addresses stay theirs
+        self._buffers, self._pointers = current, [b.data_ptr() for b in current]
 
     def _outputs(self, batch: int) -> tuple:
         """Buffers for one call's results: the state (yc then yd), one tensor of integers (the
@@ -790,7 +791,7 @@ class FusedStepper:
         side = 1 if yc.data_ptr() == self._results[0][0].data_ptr() else 0
         state, (yc_out, yd_out), events, samples, finite, pointers = self._results[side]
         torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
-        args = [state.data_ptr(), *pointers[:1], *self._buffer_pointers(), *pointers[1:]]
+        args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
         self.fn(batch, int(n), float(t0), (ctypes.c_void_p * len(args))(*args))
         return yc_out, yd_out, events, samples, finite
 

@@ -418,7 +418,9 @@ class Simulator:
         if self.compile == "fused":
             # fuse now, before the run's description is written: a step that cannot be fused
             # runs, and is recorded, as compile="cpp_wrapper"
-            self._advance_fn(self.chunk, yc, yd)
+            fused = self._advance_fn(self.chunk, yc, yd)
+            if isinstance(fused, FusedStepper):
+                fused.refresh()  # the run's circuit.to() may have replaced buffers
         return {name: spec[0] for name, spec in self._event_specs.items()}
 
     def _fail(self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int) -> None:
