@@ -4,9 +4,11 @@ The hot path is a *chunk*: many steps advanced by one call of a pure tensor func
 overhead is paid per chunk, not per step, and the chunk can be compiled with ``torch.compile``
 (``compile=True``). Two chunk functions: :meth:`Simulator.advance` unrolls its steps (the compiled
 graph, and the compile time, grow with the chunk), :meth:`Simulator.advance_loop` runs them in a
-``while_loop`` (one step is compiled, and a chunk of any length runs inside one compiled call:
-what long runs of small batches need). Between chunks the simulator takes the samples that are
-due, collects events, checks that the state is finite, updates the progress bar, and every
+``while_loop`` (one step is compiled, and a chunk of any length runs inside one compiled call).
+The fast path of long runs, ``compile="fused"``, replaces the latter by one C++ loop over systems
+and steps generated from the traced step (:class:`~neurobody.fused.FusedStepper`), with the same
+results and event slots. Between chunks the simulator takes the samples that are due, collects
+events, checks that the state is finite, updates the progress bar, and every
 ``checkpoint_seconds`` saves the state and events of a streamed run.
 """
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -27,6 +30,7 @@ from tqdm.auto import tqdm
 from .block import Event
 from .body import BODY_INPUT, ExternalBody, HeldBody
 from .circuit import Circuit, PortRef, batch_of
+from .fused import FusedStepper, FusionError
 from .integrators import get_integrator
 from .recording import Recorder, Run, largest_divisor_at_most, n_samples
 from .versioning import RunMismatchError, circuit_hash, differences
@@ -56,7 +60,10 @@ class Simulator:
             largest divisor of ``every`` not above it, so samples fall on chunk ends.
         compile: compile the chunk with ``torch.compile`` (worth it for long runs; the first
             call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper (with
-            ``loop`` it keeps the whole loop in C++).
+            ``loop`` it keeps the whole loop in C++). ``"fused"``: the fast path of long runs,
+            the step lowered to one C++ loop over systems and steps (:mod:`neurobody.fused`;
+            implies ``loop``); a step it cannot lower runs as ``loop=True,
+            compile="cpp_wrapper"`` with a warning naming why.
         loop: run each chunk as a ``while_loop`` of single steps (:meth:`advance_loop`) instead of
             unrolling it: compile time no longer grows with ``chunk``, so ``chunk`` can be as
             large as ``every``. Events are kept in ``event_slots`` slots per system and chunk; a
@@ -112,9 +119,14 @@ class Simulator:
         self.progress = progress
         self.checkpoint_seconds = float(checkpoint_seconds)
         self.compile = compile
-        self.loop = bool(loop)
+        if compile not in (False, True, "cpp_wrapper", "fused"):
+            raise ValueError(f"compile must be False, True, 'cpp_wrapper' or 'fused', got {compile!r}")
+        self.loop = bool(loop) or compile == "fused"
         self.event_slots = int(event_slots)
         self._compiled = None
+        # the fused step also reads the held body's command at the end of a chunk (an eager
+        # evaluation of the circuit costs a millisecond, a control step's worth of neural steps)
+        self._held_command: Tensor | None = None
         self._event_specs: dict[str, tuple[int, torch.dtype, torch.dtype]] = {}
         self.body = body
         self._command = PortRef(body_block, BODY_INPUT)
@@ -222,7 +234,22 @@ class Simulator:
         finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
         return yc, yd, events_out, samples, finite
 
-    def _advance_fn(self, n: int):
+    def _advance_fn(self, n: int, yc: Tensor, yd: Tensor):
+        if self.compile == "fused" and not (self._compiled is not None and self._compiled.fits(yc, yd)):
+            try:
+                self._compiled = FusedStepper(
+                    self.step,
+                    self._fused_reads,
+                    self.circuit,
+                    yc,
+                    yd,
+                    list(self._event_specs),
+                    self.event_slots,
+                    self.dt,
+                )
+            except FusionError as error:
+                warnings.warn(f"{error}; stepping with loop=True, compile='cpp_wrapper' instead", stacklevel=3)
+                self.compile, self._compiled = "cpp_wrapper", None
         if self.loop:
             if not self.compile:
                 return self.advance_loop
@@ -240,18 +267,38 @@ class Simulator:
             self._compiled = torch.compile(fn, dynamic=False, options=options)
         return self._compiled
 
+    def _fused_reads(self, yc: Tensor, yd: Tensor) -> list[Tensor]:
+        """What the fused step returns at the end of a chunk: the recorded values and, in a
+        co-simulation, the held body's command."""
+        reads = list(self.circuit.read(self.record_keys, yc, yd).values())
+        return reads + ([self.circuit.input_value(self._command, yc, yd)] if self.body is not None else [])
+
+    def _command_value(self, yc: Tensor, yd: Tensor) -> Tensor:
+        """The held body's command at ``(yc, yd)``, the end of the last chunk."""
+        if self._held_command is not None:
+            return self._held_command
+        return self.circuit.input_value(self._command, yc, yd)
+
     def _chunk(self, yc: Tensor, yd: Tensor, t_start: float, n: int) -> tuple:
         """One chunk of ``n`` steps: the new state, the event rows ``(name, batch, time, values)``
         in step order (then batch order), the recorded values at the end (``None``: not read)
         and whether the state stayed finite."""
         t = torch.tensor(t_start, dtype=torch.float64)
+        self._held_command = None
         if self.loop:
-            yc_new, yd_new, events, samples, finite = self._advance_fn(n)(yc, yd, t, torch.tensor(n, dtype=torch.int64))
-            if all(bool((count <= self.event_slots).all()) for count, *_ in events.values()):
+            advance = self._advance_fn(n, yc, yd)
+            yc_new, yd_new, events, samples, finite = advance(yc, yd, t, torch.tensor(n, dtype=torch.int64))
+            if isinstance(advance, FusedStepper) and self.body is not None:
+                *samples, command = samples
+                self._held_command = command.clone()
+            # the most events of each kind a system had (one small op for all kinds: per chunk, it counts)
+            most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
+            if all(m <= self.event_slots for m in most):
                 read = dict(zip(self._keys, samples, strict=True))
-                return yc_new, yd_new, self._loop_rows(events, yc.shape[-1]), read, finite
+                happened = {name: e for (name, e), m in zip(events.items(), most, strict=True) if m}
+                return yc_new, yd_new, self._loop_rows(happened, yc.shape[-1]), read, finite
             # more events than slots in this chunk: step it again unrolled, so that none is lost
-        unrolled = self.advance if self.loop else self._advance_fn(n)
+        unrolled = self.advance if self.loop else self._advance_fn(n, yc, yd)
         yc_new, yd_new, events, finite = unrolled(yc, yd, t, n)
         rows = []
         for name, (mask, at, values) in events.items():
@@ -400,7 +447,7 @@ class Simulator:
                     self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
                 if self.body is not None:
                     # a body that fails here leaves the last state at t_start, where the records end
-                    self.body.advance(self.circuit.input_value(self._command, yc_new, yd_new), n * self.dt)
+                    self.body.advance(self._command_value(yc_new, yd_new), n * self.dt)
                 yc, yd = yc_new, yd_new
                 done += n
                 for name, b_idx, t, v in rows:
@@ -440,6 +487,12 @@ class Simulator:
         """The events the circuit emits and their widths, from one probe step."""
         _, _, events = self.step(yc, yd, torch.tensor(t0, dtype=torch.float64))
         self._event_specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
+        if self.compile == "fused":
+            # fuse now, before the run's description is written: a step that cannot be fused
+            # runs, and is recorded, as compile="cpp_wrapper"
+            fused = self._advance_fn(self.chunk, yc, yd)
+            if isinstance(fused, FusedStepper):
+                fused.refresh()  # the run's circuit.to() may have replaced buffers
         return {name: spec[0] for name, spec in self._event_specs.items()}
 
     def _fail(self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int) -> None:

@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.out.exists() and any(args.out.iterdir()):
         raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
     args.out.mkdir(parents=True, exist_ok=True)
-    simulator = {} if args.eager else {"compile": "cpp_wrapper", "loop": True, "chunk": 50}
+    simulator = {} if args.eager else {"compile": "fused", "loop": True, "chunk": 50}
     evaluate = paper_objective(
         massspring_circuit,
         PaperConfig(dt=args.dt),
