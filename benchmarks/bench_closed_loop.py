@@ -8,7 +8,7 @@ without the neural circuit: :class:`mujoco.batch.Batch` stepping the model (its 
 one control step at a time with constant controls, positions and velocities computed after each
 call, as :meth:`MujocoBody.advance` does. The closed loop is :class:`~neurobody.simulator.Simulator`
 with a control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration recipes' records
-(``recipes/robot_explore.py``). The two alternate in short rounds, so that a shared machine's
+(``neurobody/experiments/robots.py``). The two alternate in short rounds, so that a shared machine's
 changing load hits both alike; the ratio is the median over rounds. Goal: closed loop >= 0.5 of
 raw physics at batch 32.
 

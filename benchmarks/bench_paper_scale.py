@@ -31,9 +31,9 @@ import time
 import torch
 
 from benchmarks.bench_step import numba_rate
-from bodies.massspring import massspring_circuit
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.constants import PERIOD
+from neurobody.experiments.massspring import massspring_circuit
 from neurobody.simulator import Simulator
 
 #: the paper's run length per system, and the goal for the batch of 8 (issue 3)

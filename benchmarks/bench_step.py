@@ -19,8 +19,8 @@ import time
 import torch
 
 from benchmarks import numba_paper as ref
-from bodies.massspring import massspring_circuit
 from neurobody.architectures import PaperConfig
+from neurobody.experiments.massspring import massspring_circuit
 from neurobody.simulator import Simulator
 
 BARS = {1: 1 / 80, 256: 0.6}

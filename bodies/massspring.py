@@ -21,10 +21,8 @@ import math
 import torch
 from torch import Tensor
 
-from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.block import Port, TensorMap, check_positive, register_parameters
 from neurobody.body import NativeBody, check_body_ports, check_muscle_count
-from neurobody.circuit import Circuit
 
 __all__ = ["MassSpring"]
 
@@ -141,17 +139,3 @@ class MassSpring(NativeBody):
         length, _, _ = self.geometry(state)
         k = self.stiffness(inputs["command"])
         return {"ib": (k / self.k0) * ((length - self.rest_length) / self.rest_length)}
-
-
-def massspring_circuit(
-    config: PaperConfig | None = None, initial_phase: float | Tensor = 0.0, n_muscles: int = 3, **body_kwargs
-) -> Circuit:
-    """The paper's architecture on an N-muscle mass-spring (Figure 1).
-
-    The anchors sit at ``config.prestretch`` rest lengths from the centre (2 by default, 1 in
-    :meth:`PaperConfig.printed`); ``body_kwargs`` go to :class:`MassSpring`.
-    """
-    config = config or PaperConfig()
-    rest = body_kwargs.pop("rest_length", 1.0)
-    body = MassSpring(n_muscles, rest_length=rest, anchor_distance=config.prestretch * rest, **body_kwargs)
-    return paper_circuit(body, config, initial_phase=initial_phase)

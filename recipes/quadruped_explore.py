@@ -20,49 +20,18 @@ its speed, so it scores E = 1 (about 0.11 m/s at tau = 0.2).
     python recipes/quadruped_explore.py --out runs/quad_small          # small default, a few minutes
     python recipes/quadruped_explore.py --out runs/quad_full --seeds 32 --duration 2000
 
-Outputs: see :mod:`robot_explore` (time courses, Figures 11, 12, 15 and 16, an MP4, summary.json).
+Outputs: see :mod:`neurobody.experiments.robots` (time courses, Figures 11, 12, 15 and 16, an MP4, summary.json).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
-from robot_explore import Robot, pair_phases
-from robot_explore import main as explore
-
-from bodies.quadruped import LEGS, quadruped_body
-
-
-def trot_phases() -> tuple[float, ...]:
-    """The hand-set trot's CPG phases: diagonal pairs (front left with back right) in phase, the
-    other pair in antiphase; a leg's horizontal hip swings it forward (the flexor or, on the left
-    side, where the joint's sign is reversed, the extensor) a quarter period after its lift."""
-    swing, lift = [], []
-    for leg, azimuth in LEGS.items():
-        phase = 0.0 if leg in ("front_left", "back_right") else math.pi
-        swing.append(phase + (0.0 if math.sin(azimuth) < 0 else math.pi))
-        lift.append(phase + math.pi / 2)
-    return pair_phases(swing + lift)
-
-
-QUADRUPED = Robot(
-    name="quadruped",
-    make_body=lambda batch: quadruped_body(batch=batch),
-    limb_names=tuple(leg.replace("_", " ") for leg in LEGS),
-    limb_muscles=(0, 2, 4, 6),
-    gait_phases=trot_phases(),
-    gait="trot: diagonal legs in phase, each lift a quarter period ahead of the forward swing",
-    sites=tuple(f"foot_{leg}" for leg in LEGS),
-    second_joints=(),
-    camera="side",
-    tau=0.2,
-    snapshot_figure="fig16_best_snapshots.png",
-)
+from neurobody.experiments.robots import QUADRUPED, robot_main
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    return explore(QUADRUPED, argv, __doc__)
+    return robot_main(QUADRUPED, argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -18,36 +18,18 @@ scores E = 1 (about 0.037 m/s at tau = 0.2).
     python recipes/swimmer_explore.py --out runs/swim_small            # small default, a few minutes
     python recipes/swimmer_explore.py --out runs/swim_full --seeds 32 --duration 2000
 
-Outputs: see :mod:`robot_explore` (time courses, Figures 11, 12, 13 and 15, an MP4, summary.json).
+Outputs: see :mod:`neurobody.experiments.robots` (time courses, Figures 11, 12, 13 and 15, an MP4, summary.json).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
-from robot_explore import Robot, pair_phases
-from robot_explore import main as explore
-
-from bodies.swimmer import swimmer_body
-
-SWIMMER = Robot(
-    name="swimmer",
-    make_body=lambda batch: swimmer_body(batch=batch),
-    limb_names=("arm 1", "arm 2", "arm 3"),
-    limb_muscles=(0, 2, 4),
-    gait_phases=pair_phases((0.0, math.pi, math.pi)),
-    gait="arm phases (0, pi, pi), flexor and extensor of each arm in antiphase (shared/BODIES.md)",
-    sites=("fin_tip_0", "fin_tip_1", "fin_tip_2"),
-    second_joints=("fin_0", "fin_1", "fin_2"),
-    camera="top",
-    tau=0.2,
-    snapshot_figure="fig13_best_snapshots.png",
-)
+from neurobody.experiments.robots import SWIMMER, robot_main
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    return explore(SWIMMER, argv, __doc__)
+    return robot_main(SWIMMER, argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -29,16 +29,16 @@ from neurobody.analysis import (
     visits_of_run,
     wrap,
 )
-from neurobody.block import register_parameters
-from neurobody.blocks import wrap_angle
-from neurobody.blocks.motor import homosynaptic_weights
-from neurobody.blocks.performance import PAPER_CENTERS
-from neurobody.plotting import (
+from neurobody.analysis.plotting import (
     plot_epoch_time_course,
     plot_performance_histograms,
     plot_region_bars,
     plot_visits_map,
 )
+from neurobody.block import register_parameters
+from neurobody.blocks import wrap_angle
+from neurobody.blocks.motor import homosynaptic_weights
+from neurobody.blocks.performance import PAPER_CENTERS
 from neurobody.recording import EventLog, Run
 from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter

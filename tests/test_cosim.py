@@ -20,6 +20,7 @@ from bodies.swimmer import swimmer_body  # noqa: E402
 from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
 from neurobody.blocks.constants import PERIOD  # noqa: E402
 from neurobody.body import ExternalBody, HeldBody  # noqa: E402
+from neurobody.experiments.robots import RobotExploration  # noqa: E402
 from neurobody.recording import Run  # noqa: E402
 from neurobody.simulator import Simulator  # noqa: E402
 
@@ -139,6 +140,7 @@ def test_recipe_smoke(recipe, snapshots, scale, tmp_path, monkeypatch):
     for name in ("time_courses.png", "fig11_limb_phases.png", "fig12_visits.png", snapshots, "fig15_oscillations.png"):
         assert (out / name).stat().st_size > 0, name
     saved = json.loads((out / "summary.json").read_text())
+    assert RobotExploration.load(out / "summary.json").to_json() == saved
     assert saved["simulated_time_s"] == pytest.approx(3.0)
     assert saved["seeds"] == {"basic": [0], "learning": [1]}
     assert summary["best_behaviour"]["replay_max_abs_E_difference"] == 0.0

@@ -2,12 +2,12 @@
 
 import torch
 
-from bodies.massspring import massspring_circuit
 from neurobody.analysis import landscape_sequences, learn_reflexes
 from neurobody.analysis.landscape_learning import initial_state_with_weights
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.motor import homosynaptic_weights
 from neurobody.blocks.performance import PAPER_CENTERS
+from neurobody.experiments.massspring import massspring_circuit
 
 # a coarse step keeps the test fast; the CPGs' limit cycle is still resolved
 CONFIG = PaperConfig(dt=0.05)

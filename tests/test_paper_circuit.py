@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from bodies.massspring import massspring_circuit
 from neurobody.architectures import PaperConfig
+from neurobody.experiments.massspring import massspring_circuit
 from neurobody.simulator import Simulator
 
 GOLDEN = Path(__file__).parent / "golden" / "paper_circuit.json"

@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from neurobody.blocks.constants import PERIOD
+from neurobody.experiments import ExplorationStudy, LandscapeStudy
+
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 STEPPING = ["--dt", "0.05", "--eager", "--no-progress"]
 
@@ -32,10 +35,13 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     summary = explore.main(["--out", str(tmp_path / "ex")] + tiny + STEPPING)
     saved = json.loads((tmp_path / "ex" / "summary.json").read_text())
     assert set(saved["claims"]) == {"d", "e", "f"}
-    assert saved["exploration"]["steps"] == round(6 * explore.PERIOD / 0.05)
+    assert saved["exploration"]["steps"] == round(6 * PERIOD / 0.05)
     pngs = sorted(p.name for p in (tmp_path / "ex").glob("*.png"))
     assert len(pngs) >= 4 and all(_is_png(tmp_path / "ex" / p) for p in pngs)
     assert summary["claims"].keys() == saved["claims"].keys()
+    loaded = ExplorationStudy.load(tmp_path / "ex" / "summary.json")
+    assert loaded.to_json() == saved and loaded.claims["d"] == saved["claims"]["d"]
+    assert loaded.figure8["grid"] == 2 and loaded.visits is None  # the figures' data is not saved
 
 
 def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
@@ -45,3 +51,7 @@ def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_pat
     lam = summary["figure3"]["lyapunov_per_s"]
     assert set(lam) == {"0", "1"} and all(math.isfinite(v) for vs in lam.values() for v in vs)
     assert _is_png(tmp_path / "land" / "fig3_poincare_mu.png") and _is_png(tmp_path / "land" / "fig4_landscape.png")
+    loaded = LandscapeStudy.load(tmp_path / "land" / "summary.json")
+    assert loaded.to_json() == json.loads((tmp_path / "land" / "summary.json").read_text())
+    assert loaded.figure4.grid == 2 and loaded.figure4.converged_runs == summary["figure4"]["converged_runs"]
+    assert loaded.figure3.lyapunov_per_s == lam

@@ -1,6 +1,7 @@
-"""The sweep over the paper's ambiguous choices (recipes/massspring_sweep.py): configurations are
-batched by circuit, identical runs are shared, a batched configuration gives what it gives alone,
-and a tiny sweep writes its folders, summary and table."""
+"""The sweep over the paper's ambiguous choices (neurobody.experiments.sweep and its recipe,
+recipes/massspring_sweep.py): configurations are batched by circuit, identical runs are shared, a
+batched configuration gives what it gives alone, and a tiny sweep writes its folders, summary and
+table."""
 
 from __future__ import annotations
 
@@ -10,6 +11,17 @@ from pathlib import Path
 
 import pytest
 import torch
+
+from neurobody.experiments.runs import Stepping
+from neurobody.experiments.sweep import (
+    CONFIGURATIONS,
+    SweepResult,
+    SweepSettings,
+    batch_config,
+    batches,
+    landscapes_and_wander,
+    with_mu_held,
+)
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 #: a tiny setting: eager, a coarse step, a 2 x 2 grid, a few revolutions
@@ -23,14 +35,14 @@ def sweep(monkeypatch):
     return importlib.import_module("massspring_sweep")
 
 
-def test_batches_group_by_circuit_and_share_identical_runs(sweep):
+def test_batches_group_by_circuit_and_share_identical_runs():
     names = ("default", "prestretch_3", "ed_printed", "timing_phase")
-    configs = {n: sweep.CONFIGURATIONS[n][1] for n in names}
-    assert sweep.batches(configs) == [[["default"], ["prestretch_3"]], [["ed_printed"]], [["timing_phase"]]]
+    configs = {n: CONFIGURATIONS[n][1] for n in names}
+    assert batches(configs) == [[["default"], ["prestretch_3"]], [["ed_printed"]], [["timing_phase"]]]
     # with mu held, eq (10)'s reading does not enter: ed_printed shares the default's runs
-    held = {n: sweep.with_mu_held(c) for n, c in configs.items()}
-    assert sweep.batches(held) == [[["default", "ed_printed"], ["prestretch_3"]], [["timing_phase"]]]
-    one = sweep.batch_config([configs["default"], configs["prestretch_3"]], 2, learning=0.0)
+    held = {n: with_mu_held(c) for n, c in configs.items()}
+    assert batches(held) == [[["default", "ed_printed"], ["prestretch_3"]], [["timing_phase"]]]
+    one = batch_config([configs["default"], configs["prestretch_3"]], 2, learning=0.0)
     assert one.prestretch.tolist() == [2.0, 2.0, 3.0, 3.0] and one.ib_sign.tolist() == [-1.0] * 4
     assert one.learning == 0.0
 
@@ -38,6 +50,8 @@ def test_batches_group_by_circuit_and_share_identical_runs(sweep):
 def test_unknown_configuration_is_refused(sweep):
     with pytest.raises(SystemExit):
         sweep.parse_args(["--configs", "default,nonsense"])
+    with pytest.raises(ValueError, match="unknown configuration.*nonsense"):
+        SweepSettings(names=("default", "nonsense"))
 
 
 def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
@@ -65,6 +79,7 @@ def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
     assert results["ed_printed"]["explore"]["explore_batch"] != results["default"]["explore"]["explore_batch"]
     saved = json.loads((out / "sweep_summary.json").read_text())
     assert list(saved["configurations"]) == names
+    assert SweepResult.load(out / "sweep_summary.json").to_json() == saved
     assert [b["stage"] for b in saved["batches"]] == ["landscape", "explore", "explore"]
     rows = [line for line in (out / "sweep_table.md").read_text().splitlines() if line.startswith("| ")]
     assert len(rows) == 1 + len(names) and rows[1].startswith("| default |")
@@ -80,10 +95,14 @@ def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
         assert again["configurations"][name]["explore"]["claims"] == results[name]["explore"]["claims"], name
 
     # prestretch_3 alone gives what it gave in the batch
-    alone = sweep.parse_args(["--out", str(tmp_path / "alone"), "--configs", "prestretch_3"] + TINY)
-    alone.out.mkdir()
-    solo, _ = sweep.landscapes_and_wander(
-        alone, {"prestretch_3": sweep.CONFIGURATIONS["prestretch_3"][1].with_(dt=0.05)}
+    alone = SweepSettings(
+        names=("prestretch_3",), grid=2, revolutions=4, wander_runs=2, wander_after=1, late=2, dt=0.05
+    )
+    solo, _, _ = landscapes_and_wander(
+        alone,
+        {"prestretch_3": CONFIGURATIONS["prestretch_3"][1].with_(dt=0.05)},
+        tmp_path / "alone",
+        Stepping(eager=True, progress=False),
     )
     torch.testing.assert_close(
         torch.tensor(solo["prestretch_3"]["landscape"]["final_points"]),

@@ -67,7 +67,7 @@ __all__ = [
 ]
 
 #: Builds the paper's circuit around a body: ``build(config, initial_phase [B, N])`` (e.g.
-#: :func:`bodies.massspring.massspring_circuit`).
+#: :func:`neurobody.experiments.massspring.massspring_circuit`).
 CircuitBuilder = Callable[[PaperConfig, Tensor], Circuit]
 #: How a sequence picks its next pattern: ``"same"`` (learn again for the pattern it started
 #: with, e.g. the manually fixed A of Figure 8A1-A2) or ``"natural"`` (the pattern the system

@@ -14,7 +14,10 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from matplotlib.colors import BoundaryNorm, LogNorm  # noqa: E402
 
-from .analysis.visits import (  # noqa: E402
+from ..blocks.constants import EPS_STABLE  # noqa: E402
+from ..blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS, landscape  # noqa: E402
+from .landscape_learning import LandscapeSequences  # noqa: E402
+from .visits import (  # noqa: E402
     REGIONS,
     PerformanceHistogram,
     RegionStats,
@@ -22,8 +25,6 @@ from .analysis.visits import (  # noqa: E402
     region_index,
     stable_stretches,
 )
-from .blocks.constants import EPS_STABLE  # noqa: E402
-from .blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS, landscape  # noqa: E402
 
 __all__ = [
     "plot_landscape",
@@ -32,6 +33,7 @@ __all__ = [
     "plot_visits_map",
     "plot_region_bars",
     "plot_performance_histograms",
+    "plot_landscape_sequences",
 ]
 
 PI_TICKS = ([-math.pi, -math.pi / 2, 0, math.pi / 2, math.pi], ["-π", "-π/2", "0", "π/2", "π"])
@@ -294,4 +296,33 @@ def plot_performance_histograms(
         ax.set_ylabel(ylabel)
         ax.set_xticks(edges)
         ax.tick_params(axis="x", labelsize=7)
+    _save(fig, path, title)
+
+
+def plot_landscape_sequences(result: LandscapeSequences, path: str | Path, title: str) -> None:
+    """Figure 8: the landscapes side by side, one row per sequence, the basic landscape S first;
+    each panel is the density of Poincare points (Figure 4B) with the converged end points (x),
+    the pattern learnt for at that step (red star) and the share of points in region A."""
+    rows, cols = len(result.sequences), 1 + len(result.sequences[0])
+    fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols, 2.9 * rows), squeeze=False)
+    extent = (-math.pi, math.pi, -math.pi, math.pi)
+    for r, (name, seq) in enumerate(zip("AB", result.sequences, strict=True)):
+        panels = [("S", result.base, None)] + [(f"{name}{k + 1}", st.landscape, st.pattern) for k, st in enumerate(seq)]
+        for c, (label, land, pattern) in enumerate(panels):
+            ax = axes[r, c]
+            dens = land.density().double().numpy()
+            ax.imshow(np.log1p(dens.T), origin="lower", extent=extent, cmap="jet")
+            ok = land.converged().numpy()
+            fin = land.final.numpy()
+            ax.scatter(fin[ok, 0], fin[ok, 1], s=14, c="w", marker="x", linewidths=0.8)
+            if pattern is not None:
+                ax.scatter([pattern[0]], [pattern[1]], s=90, c="r", marker="*", edgecolors="k", linewidths=0.5)
+            ax.axhline(0, color="w", lw=0.5, ls="--")
+            ax.axvline(0, color="w", lw=0.5, ls="--")
+            ax.set_xticks(*PI_TICKS)
+            ax.set_yticks(*PI_TICKS)
+            ax.tick_params(labelsize=6)
+            ax.set_xlabel("φ12 (rad)", fontsize=7)
+            ax.set_ylabel("φ13 (rad)", fontsize=7)
+            ax.set_title(f"{label}: share of A (2nd half) {land.region_share(land.duration / 2)['A']:.2f}", fontsize=8)
     _save(fig, path, title)

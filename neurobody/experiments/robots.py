@@ -1,5 +1,6 @@
 """Exploration with and without reflex learning on a MuJoCo robot (Shim & Husbands 2015, sections
-4.5-4.6, Figures 11-16): the code shared by ``swimmer_explore.py`` and ``quadruped_explore.py``.
+4.5-4.6, Figures 11-16): the swimmer (:data:`SWIMMER`), the quadruped (:data:`QUADRUPED`) or any
+:class:`Robot`.
 
 One batch of systems, the first half with reflex learning off (the basic system), the second
 half with it on, each from its own seed (random initial CPG phases), runs the paper's
@@ -16,34 +17,34 @@ no learning, section 4.4's fixation) measured at the start of every run; a behav
 the hand-set gait scores E = 1, as the paper's high performers score near 1 (E = 0.81 for
 Figure 13).
 
-The exploration runs in segments of ``--checkpoint`` seconds; after each segment the neural state
+The exploration runs in segments of ``checkpoint`` seconds; after each segment the neural state
 and the physics state (:meth:`~bodies.mujoco_body.MujocoBody.get_state`) are kept, so that the
 best and a medium behaviour can be replayed exactly afterwards: the batch is put back at the last
 checkpoint before the stretch and run again with dense records, the chosen system's fin-tip or
 foot positions traced and its frames rendered (the replay's E equals the exploration's at every
-common sample: ``replay_max_abs_E_difference`` in ``summary.json``).
+common sample: ``replay_max_abs_E_difference`` in the result).
 
-Outputs (in ``--out``, which must be new): ``time_courses.png`` (E, E_d and mu of every system),
-``fig11_limb_phases.png`` (limb phase differences at each stabilisation coloured by performance,
-visit count and duration per performance bin, basic against learning), ``fig12_visits.png``
-(the highest performance of each visit over time; the visited phases superposed),
-``fig13_best_snapshots.png`` (the best behaviour's snapshots with trails and its top view; Figure
-16 for the quadruped), ``fig15_oscillations.png`` (joint angles, fin angles or muscle tensions
-and CPG outputs of a high and a medium performer), ``best_behaviour.mp4``, ``summary.json``
-and ``exploration/records`` (the exploration's samples as a memory-mapped TensorDict).
+:func:`explore_robot` writes ``exploration/records`` (the exploration's samples as a
+memory-mapped TensorDict) and ``best_behaviour.mp4``; :func:`plot_robot_figures` writes
+``time_courses.png`` (E, E_d and mu of every system), ``fig11_limb_phases.png`` (limb phase
+differences at each stabilisation coloured by performance, visit count and duration per
+performance bin, basic against learning), ``fig12_visits.png`` (the highest performance of each
+visit over time; the visited phases superposed), the snapshot figure (``fig13_best_snapshots.png``,
+Figure 16's for the quadruped: the best behaviour's snapshots with trails and its top view) and
+``fig15_oscillations.png`` (joint angles, fin angles or muscle tensions and CPG outputs of a high
+and a medium performer).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; before mujoco is first imported
 
@@ -54,11 +55,11 @@ from torch import Tensor  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 from bodies.mujoco_body import MujocoBody, write_video  # noqa: E402
-from neurobody.analysis.locomotion import LimbVisit, limb_phases, limb_visits, path_metrics  # noqa: E402
-from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
-from neurobody.blocks.constants import PERIOD  # noqa: E402
-from neurobody.body import ExternalBody, HeldBody  # noqa: E402
-from neurobody.plotting_locomotion import (  # noqa: E402
+from bodies.quadruped import LEGS, quadruped_body  # noqa: E402
+from bodies.swimmer import swimmer_body  # noqa: E402
+
+from ..analysis.locomotion import LimbVisit, limb_phases, limb_visits, path_metrics  # noqa: E402
+from ..analysis.plotting_locomotion import (  # noqa: E402
     ExplorationGroup,
     Oscillations,
     plot_limb_phase_exploration,
@@ -67,9 +68,27 @@ from neurobody.plotting_locomotion import (  # noqa: E402
     plot_time_courses,
     plot_visit_performance,
 )
-from neurobody.simulator import Simulator  # noqa: E402
+from ..architectures import PaperConfig, paper_circuit  # noqa: E402
+from ..blocks.constants import PERIOD  # noqa: E402
+from ..body import ExternalBody, HeldBody  # noqa: E402
+from ..simulator import Simulator  # noqa: E402
+from .results import Result, unsaved  # noqa: E402
+from .runs import new_out_folder  # noqa: E402
 
-__all__ = ["Robot", "pair_phases", "robot_config", "calibrate", "main"]
+__all__ = [
+    "QUADRUPED",
+    "SWIMMER",
+    "Robot",
+    "RobotExploration",
+    "RobotSettings",
+    "calibrate",
+    "explore_robot",
+    "pair_phases",
+    "plot_robot_figures",
+    "robot_config",
+    "robot_main",
+    "trot_phases",
+]
 
 #: What the exploration records (every ``--every`` neural steps) and what a replay records (every
 #: control step).
@@ -112,6 +131,50 @@ class Robot:
     camera: str
     tau: float
     snapshot_figure: str
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    """The sizes of a robot exploration.
+
+    Attributes:
+        seeds: systems in the batch: half basic, half learning (an even number >= 2).
+        duration: simulated seconds of exploration.
+        seed: the first system's seed (system b uses seed + b).
+        tau: CPG time constant (s; ``None``: the robot's); period = 8.1128 tau.
+        control_steps: neural steps of 0.01 s per control step.
+        every: record the exploration every this many neural steps (a multiple of control_steps).
+        checkpoint: seconds between the replay checkpoints.
+        speed_scale: E per m/s (``None``: 1 / the hand-set gait's speed, measured first).
+        window: seconds of each replayed behaviour.
+        snapshots: snapshots in the snapshot figure.
+        video_size: frame size (width, height), multiples of 16.
+        frame_every: render every this many control steps.
+        video: render frames and the MP4.
+        compile: torch.compile the neural steps (closed loop about 1.7x faster at batch 32; 0.5-1
+            min to compile).
+    """
+
+    seeds: int = 8
+    duration: float = 150.0
+    seed: int = 0
+    tau: float | None = None
+    control_steps: int = 2
+    every: int = 10
+    checkpoint: float = 5.0
+    speed_scale: float | None = None
+    window: float = 8.0
+    snapshots: int = 5
+    video_size: tuple[int, int] = (512, 384)
+    frame_every: int = 2
+    video: bool = True
+    compile: bool = False
+
+    def __post_init__(self) -> None:
+        if self.seeds < 2 or self.seeds % 2:
+            raise ValueError("seeds must be an even number >= 2 (half basic, half learning)")
+        if self.every % self.control_steps:
+            raise ValueError("every must be a multiple of control_steps")
 
 
 @dataclass
@@ -227,59 +290,30 @@ class _Tracer(ExternalBody):
         self.frame_times.append(self.times[-1])
 
 
-def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_explore"), help="output folder (new)")
-    p.add_argument("--seeds", type=int, default=8, help="systems in the batch: half basic, half learning")
-    p.add_argument("--duration", type=float, default=150.0, help="simulated seconds of exploration")
-    p.add_argument("--seed", type=int, default=0, help="the first system's seed (system b uses seed + b)")
-    p.add_argument("--tau", type=float, default=robot.tau, help="CPG time constant (s); period = 8.1128 tau")
-    p.add_argument("--control-steps", type=int, default=2, help="neural steps of 0.01 s per control step")
-    p.add_argument("--every", type=int, default=10, help="record the exploration every this many neural steps")
-    p.add_argument("--checkpoint", type=float, default=5.0, help="seconds between the replay checkpoints")
-    p.add_argument("--speed-scale", type=float, default=None, help="E per m/s (default: 1 / hand-set gait speed)")
-    p.add_argument("--window", type=float, default=8.0, help="seconds of each replayed behaviour")
-    p.add_argument("--snapshots", type=int, default=5, help="snapshots in the snapshot figure")
-    p.add_argument("--video-size", type=str, default="512x384", help="frame size WxH (multiples of 16)")
-    p.add_argument("--frame-every", type=int, default=2, help="render every this many control steps")
-    p.add_argument("--no-video", action="store_true", help="skip rendering (frames and MP4)")
-    p.add_argument(
-        "--compile",
-        action="store_true",
-        help="torch.compile the neural steps (closed loop about 1.7x faster at batch 32; 0.5-1 min to compile)",
-    )
-    args = p.parse_args(argv)
-    if args.seeds < 2 or args.seeds % 2:
-        p.error("--seeds must be an even number >= 2 (half basic, half learning)")
-    if args.every % args.control_steps:
-        p.error("--every must be a multiple of --control-steps")
-    return args
-
-
-def _explore(robot: Robot, args, config: PaperConfig) -> tuple[dict, TensorDict, list]:
+def _explore(robot: Robot, settings: RobotSettings, config: PaperConfig) -> tuple[dict, TensorDict, list]:
     """Run the exploration in checkpointed segments; return the context, records and checkpoints."""
-    batch, n = args.seeds, len(robot.gait_phases)
+    batch, n = settings.seeds, len(robot.gait_phases)
     phases = torch.stack(
         [
             math.pi
-            * (2 * torch.rand(n, generator=torch.Generator().manual_seed(args.seed + b), dtype=torch.float64) - 1)
+            * (2 * torch.rand(n, generator=torch.Generator().manual_seed(settings.seed + b), dtype=torch.float64) - 1)
             for b in range(batch)
         ]
     )
     body = robot.make_body(batch)
     circuit = paper_circuit(HeldBody.like(body), config, initial_phase=phases)
-    dt, every = config.dt, args.every
-    segment = max(every, round(args.checkpoint / dt) // every * every)
-    total = round(args.duration / dt) // every * every
+    dt, every = config.dt, settings.every
+    segment = max(every, round(settings.checkpoint / dt) // every * every)
+    total = round(settings.duration / dt) // every * every
     sim = Simulator(
         circuit,
         dt,
         record=EXPLORATION_KEYS,
         every=every,
-        control_steps=args.control_steps,
+        control_steps=settings.control_steps,
         body=body,
         progress=False,
-        compile=args.compile,
+        compile=settings.compile,
     )
     state = circuit.initial_state(batch)
     checkpoints = [_Checkpoint(0, state.clone(), body.get_state())]
@@ -332,7 +366,7 @@ def _choose(visits: list[list[LimbVisit]], records: TensorDict) -> tuple[_Behavi
 
 def _replay(
     robot: Robot,
-    args,
+    settings: RobotSettings,
     config: PaperConfig,
     context: dict,
     records: TensorDict,
@@ -342,9 +376,9 @@ def _replay(
 ) -> dict:
     """Run the batch again from the last checkpoint before ``behaviour``'s window, with every
     control step recorded and the chosen system traced (and rendered)."""
-    dt, cs = config.dt, args.control_steps
+    dt, cs = config.dt, settings.control_steps
     end = round(behaviour.time / dt)
-    first = max(0, end - round(args.window / dt)) // cs * cs
+    first = max(0, end - round(settings.window / dt)) // cs * cs
     ckpt = max((c for c in checkpoints if c.step <= first), key=lambda c: c.step)
     body: MujocoBody = context["body"]
     body.set_state(ckpt.physics)
@@ -353,12 +387,12 @@ def _replay(
         render = replace(render, start=first * dt)
     tracer = _Tracer(body, behaviour.system, robot, joints + list(robot.second_joints), render)
     sim = Simulator(
-        context["circuit"], dt, record=REPLAY_KEYS, every=cs, control_steps=cs, body=tracer, compile=args.compile
+        context["circuit"], dt, record=REPLAY_KEYS, every=cs, control_steps=cs, body=tracer, compile=settings.compile
     )
     run = sim.run(ckpt.state, (end - ckpt.step) * dt, t0=ckpt.step * dt)
     # the replay must retrace the exploration: compare E at the exploration's samples
-    stride = args.every // cs
-    main = records["performance", "E"][:, ckpt.step // args.every : end // args.every + 1]
+    stride = settings.every // cs
+    main = records["performance", "E"][:, ckpt.step // settings.every : end // settings.every + 1]
     again = run.records["performance", "E"][:, ::stride][:, : main.shape[1]]
     deviation = float((main - again).abs().max())
     keep = slice((first - ckpt.step) // cs, None)
@@ -379,14 +413,14 @@ def _replay(
     }
 
 
-def _oscillations(robot: Robot, body: MujocoBody, label: str, replay: dict, period: float) -> Oscillations:
+def _oscillations(robot: Robot, muscle_names: list[str], label: str, replay: dict, period: float) -> Oscillations:
     """Figure 15's signals over the last three periods of a replay."""
     t = replay["time"]
     keep = t >= t[-1] - 3 * period
     if robot.second_joints:
         second, names, what = replay["second"], list(robot.second_joints), "passive fin angle (rad)"
     else:
-        second, names, what = replay["ib"], list(body.muscle_names), "muscle tension S^Ib (eq 4)"
+        second, names, what = replay["ib"], muscle_names, "muscle tension S^Ib (eq 4)"
     return Oscillations(
         label=label,
         time=t[keep],
@@ -433,52 +467,144 @@ def _behaviour_summary(behaviour: _Behaviour, replay: dict, records: TensorDict,
     return out
 
 
-def main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
-    """Run the recipe for ``robot`` with command-line arguments ``argv``; return the summary."""
-    args = _parse(robot, argv, doc or __doc__)
-    if args.out.exists() and any(args.out.iterdir()):
-        raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
-    args.out.mkdir(parents=True, exist_ok=True)
-    # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
-    torch.set_num_threads(1)
+@dataclass
+class RobotExploration(Result):
+    """A robot exploration's result (``summary.json`` of the robot recipes): the best performance
+    of each kind, visit counts, the best and a medium behaviour (with their replay's deviation
+    from the exploration), the time scale, the co-simulation scheme, wall times. ``figures`` (not
+    saved) holds what :func:`plot_robot_figures` draws."""
+
+    robot: str
+    limbs: dict[str, int]
+    simulated_time_s: float
+    seeds: dict[str, list[int]]
+    best_E_in_a_visit: dict[str, float | None]
+    best_E_at_any_time: dict[str, float]
+    visits: dict[str, int]
+    best_behaviour: dict[str, Any]
+    medium_behaviour: dict[str, Any]
+    speed_scale: float
+    hand_set_gait: dict[str, Any] | None
+    tau: float
+    period_T_s: float
+    dt: float
+    control_step_s: float
+    physics_dt: float
+    scheme: str
+    min_visit_duration_s: float
+    video: str | None
+    render_error: str | None
+    exploration_wall_s: float
+    total_wall_s: float
+    config: dict[str, Any]
+    settings: dict[str, Any]
+    figures: dict[str, Any] | None = unsaved()
+
+
+def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExploration:
+    """The exploration of ``robot`` with and without reflex learning, its visits, and replays of
+    the best and a medium behaviour; writes ``out / "exploration" / "records"`` and (with
+    ``settings.video`` and a GL backend) ``out / "best_behaviour.mp4"``."""
+    s, out = settings, Path(out)
+    tau = s.tau if s.tau is not None else robot.tau
     started = time.perf_counter()
-    gait = None if args.speed_scale else calibrate(robot, args.tau, args.control_steps)
-    scale = args.speed_scale or 1.0 / gait["speed_m_per_s"]
-    half = args.seeds // 2
+    gait = None if s.speed_scale else calibrate(robot, tau, s.control_steps)
+    scale = s.speed_scale or 1.0 / gait["speed_m_per_s"]
+    half = s.seeds // 2
     learning = torch.tensor([0.0] * half + [1.0] * half, dtype=torch.float64)
-    config = robot_config(args.tau, speed_scale=scale, learning=learning)
+    config = robot_config(tau, speed_scale=scale, learning=learning)
     period = config.period
-    context, records, checkpoints = _explore(robot, args, config)
-    records.memmap(prefix=str(args.out / "exploration" / "records"))
+    context, records, checkpoints = _explore(robot, s, config)
+    records.memmap(prefix=str(out / "exploration" / "records"))
     visits = _visits(robot, records, period)
 
+    best, medium = _choose(visits, records)
+    width, height = s.video_size
+    trail = max(1, round(TRAIL_PERIODS * period / (config.dt * s.control_steps)))
+    render = _Frames(width, height, s.frame_every, trail) if s.video else None
+    top = _replay(robot, s, config, context, records, checkpoints, best, render)
+    mid = _replay(robot, s, config, context, records, checkpoints, medium, None)
+    body: MujocoBody = context["body"]
+    body.close()
+    video = None
+    if top["frames"]:
+        fps = 1.0 / (config.dt * s.control_steps * s.frame_every)
+        video = str(write_video(out / "best_behaviour.mp4", top["frames"], fps=fps).name)
+
+    def best_e(members) -> float | None:
+        values = [v.max_e for b in members for v in visits[b]]
+        return max(values) if values else None
+
+    e_all = records["performance", "E"][..., 0]
+    basic, learners = range(half), range(half, s.seeds)
+    tag = f"{robot.name}, τ = {tau:g} s (T = {period:.2f} s), E = {scale:.3g} · |v̄| (m/s)"
+    figures = {
+        "robot": robot,
+        "records": records,
+        "visits": visits,
+        "columns": [("basic", basic), ("with reflex learning", learners)],
+        "tag": tag,
+        "period": period,
+        "muscle_names": list(body.muscle_names),
+        "best": best,
+        "medium": medium,
+        "top": top,
+        "mid": mid,
+        "best_kind": "learning" if learning[best.system] > 0 else "basic",
+    }
+    return RobotExploration(
+        robot=robot.name,
+        limbs=dict(zip(robot.limb_names, robot.limb_muscles, strict=True)),
+        simulated_time_s=float(records["time"][0, -1]),
+        seeds={"basic": [s.seed + b for b in basic], "learning": [s.seed + b for b in learners]},
+        best_E_in_a_visit={"basic": best_e(basic), "learning": best_e(learners)},
+        best_E_at_any_time={"basic": float(e_all[:half].max()), "learning": float(e_all[half:].max())},
+        visits={"basic": sum(len(visits[b]) for b in basic), "learning": sum(len(visits[b]) for b in learners)},
+        best_behaviour=_behaviour_summary(best, top, records, period, learning),
+        medium_behaviour=_behaviour_summary(medium, mid, records, period, learning),
+        speed_scale=scale,
+        hand_set_gait=gait,
+        tau=tau,
+        period_T_s=period,
+        dt=config.dt,
+        control_step_s=config.dt * s.control_steps,
+        physics_dt=body.physics_dt,
+        scheme=context["scheme"],
+        min_visit_duration_s=period,
+        video=video,
+        render_error=top["render_error"],
+        exploration_wall_s=context["wall_s"],
+        total_wall_s=time.perf_counter() - started,
+        config=config.summary(),
+        settings=asdict(s),
+        figures=figures,
+    )
+
+
+def plot_robot_figures(result: RobotExploration, out: Path) -> None:
+    """The figures of an :func:`explore_robot` computed in this process (see the module
+    docstring), into ``out``."""
+    if result.figures is None:
+        raise ValueError("a loaded RobotExploration holds no records: plot one computed in this process")
+    f, out = result.figures, Path(out)
+    robot, records, visits, tag, period = f["robot"], f["records"], f["visits"], f["tag"], f["period"]
     t = records["time"][0].numpy()
-    columns = [("basic", range(half)), ("with reflex learning", range(half, args.seeds))]
-    tag = f"{robot.name}, τ = {args.tau:g} s (T = {period:.2f} s), E = {scale:.3g} · |v̄| (m/s)"
     plot_time_courses(
         t,
         records["performance", "E"].numpy(),
         records["controller", "E_d"].numpy(),
         records["controller", "mu"].numpy(),
-        columns,
-        args.out / "time_courses.png",
+        f["columns"],
+        out / "time_courses.png",
         title=tag,
     )
-    groups = [_group(label, list(members), visits, records, robot) for label, members in columns]
-    plot_limb_phase_exploration(groups, args.out / "fig11_limb_phases.png", title=f"Figure 11: {tag}")
-    plot_visit_performance(groups, float(t[-1]), args.out / "fig12_visits.png", title=f"Figure 12: {tag}")
-
-    best, medium = _choose(visits, records)
-    width, height = (int(v) for v in args.video_size.lower().split("x"))
-    trail = max(1, round(TRAIL_PERIODS * period / (config.dt * args.control_steps)))
-    render = None if args.no_video else _Frames(width, height, args.frame_every, trail)
-    top = _replay(robot, args, config, context, records, checkpoints, best, render)
-    mid = _replay(robot, args, config, context, records, checkpoints, medium, None)
-    body: MujocoBody = context["body"]
-    body.close()
-
+    groups = [_group(label, list(members), visits, records, robot) for label, members in f["columns"]]
+    plot_limb_phase_exploration(groups, out / "fig11_limb_phases.png", title=f"Figure 11: {tag}")
+    plot_visit_performance(groups, float(t[-1]), out / "fig12_visits.png", title=f"Figure 12: {tag}")
+    top, mid, best, medium = f["top"], f["mid"], f["best"], f["medium"]
     frames = top["frames"]
-    picks = np.linspace(0, len(frames) - 1, min(args.snapshots, len(frames))).round().astype(int) if frames else []
+    n = result.settings["snapshots"]
+    picks = np.linspace(0, len(frames) - 1, min(n, len(frames))).round().astype(int) if frames else []
     plot_snapshots(
         [frames[i] for i in picks],
         [top["frame_times"][i] for i in picks],
@@ -486,68 +612,116 @@ def main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None
         top["com"],
         top["sites"],
         list(robot.sites),
-        args.out / robot.snapshot_figure,
+        out / robot.snapshot_figure,
         colours=[TRAIL_COLOURS[s % len(TRAIL_COLOURS)] for s in range(len(robot.sites))],
-        title=f"best behaviour: system {best.system} "
-        f"({'learning' if learning[best.system] > 0 else 'basic'}), E = {best.e:.2f}; {tag}",
+        title=f"best behaviour: system {best.system} ({f['best_kind']}), E = {best.e:.2f}; {tag}",
     )
-    video = None
-    if frames:
-        fps = 1.0 / (config.dt * args.control_steps * args.frame_every)
-        video = str(write_video(args.out / "best_behaviour.mp4", frames, fps=fps).name)
+    names = f["muscle_names"]
     plot_oscillations(
         [
-            _oscillations(robot, body, f"high performer (system {best.system}, E = {best.e:.2f})", top, period),
-            _oscillations(robot, body, f"medium performer (system {medium.system}, E = {medium.e:.2f})", mid, period),
+            _oscillations(robot, names, f"high performer (system {best.system}, E = {best.e:.2f})", top, period),
+            _oscillations(robot, names, f"medium performer (system {medium.system}, E = {medium.e:.2f})", mid, period),
         ],
-        args.out / "fig15_oscillations.png",
+        out / "fig15_oscillations.png",
         title=f"Figure 15: {tag}",
     )
 
-    def best_e(members) -> float | None:
-        values = [v.max_e for b in members for v in visits[b]]
-        return max(values) if values else None
 
-    e_all = records["performance", "E"][..., 0]
-    summary = {
-        "robot": robot.name,
-        "limbs": dict(zip(robot.limb_names, robot.limb_muscles, strict=True)),
-        "simulated_time_s": float(t[-1]),
-        "seeds": {
-            "basic": list(range(args.seed, args.seed + half)),
-            "learning": list(range(args.seed + half, args.seed + args.seeds)),
-        },
-        "best_E_in_a_visit": {"basic": best_e(range(half)), "learning": best_e(range(half, args.seeds))},
-        "best_E_at_any_time": {
-            "basic": float(e_all[:half].max()),
-            "learning": float(e_all[half:].max()),
-        },
-        "visits": {
-            "basic": sum(len(visits[b]) for b in range(half)),
-            "learning": sum(len(visits[b]) for b in range(half, args.seeds)),
-        },
-        "best_behaviour": _behaviour_summary(best, top, records, period, learning),
-        "medium_behaviour": _behaviour_summary(medium, mid, records, period, learning),
-        "speed_scale": scale,
-        "hand_set_gait": gait,
-        "tau": args.tau,
-        "period_T_s": period,
-        "dt": config.dt,
-        "control_step_s": config.dt * args.control_steps,
-        "physics_dt": body.physics_dt,
-        "scheme": context["scheme"],
-        "min_visit_duration_s": period,
-        "video": video,
-        "render_error": top["render_error"],
-        "exploration_wall_s": context["wall_s"],
-        "total_wall_s": time.perf_counter() - started,
-        "config": config.summary(),
-        "argv": list(sys.argv[1:] if argv is None else argv),
-    }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
-    print(
-        f"{robot.name}: {args.seeds} systems over {t[-1]:g} s; best E in a visit: basic "
-        f"{summary['best_E_in_a_visit']['basic']}, learning {summary['best_E_in_a_visit']['learning']}; "
-        f"best behaviour straightness {summary['best_behaviour']['window_path']['straightness']:.2f}; wrote {args.out}"
+# -- the robots and their command line -----------------------------------------------------------
+SWIMMER = Robot(
+    name="swimmer",
+    make_body=lambda batch: swimmer_body(batch=batch),
+    limb_names=("arm 1", "arm 2", "arm 3"),
+    limb_muscles=(0, 2, 4),
+    gait_phases=pair_phases((0.0, math.pi, math.pi)),
+    gait="arm phases (0, pi, pi), flexor and extensor of each arm in antiphase (shared/BODIES.md)",
+    sites=("fin_tip_0", "fin_tip_1", "fin_tip_2"),
+    second_joints=("fin_0", "fin_1", "fin_2"),
+    camera="top",
+    tau=0.2,
+    snapshot_figure="fig13_best_snapshots.png",
+)
+
+
+def trot_phases() -> tuple[float, ...]:
+    """The hand-set trot's CPG phases: diagonal pairs (front left with back right) in phase, the
+    other pair in antiphase; a leg's horizontal hip swings it forward (the flexor or, on the left
+    side, where the joint's sign is reversed, the extensor) a quarter period after its lift."""
+    swing, lift = [], []
+    for leg, azimuth in LEGS.items():
+        phase = 0.0 if leg in ("front_left", "back_right") else math.pi
+        swing.append(phase + (0.0 if math.sin(azimuth) < 0 else math.pi))
+        lift.append(phase + math.pi / 2)
+    return pair_phases(swing + lift)
+
+
+QUADRUPED = Robot(
+    name="quadruped",
+    make_body=lambda batch: quadruped_body(batch=batch),
+    limb_names=tuple(leg.replace("_", " ") for leg in LEGS),
+    limb_muscles=(0, 2, 4, 6),
+    gait_phases=trot_phases(),
+    gait="trot: diagonal legs in phase, each lift a quarter period ahead of the forward swing",
+    sites=tuple(f"foot_{leg}" for leg in LEGS),
+    second_joints=(),
+    camera="side",
+    tau=0.2,
+    snapshot_figure="fig16_best_snapshots.png",
+)
+
+
+def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, RobotSettings]:
+    d = RobotSettings()
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_explore"), help="output folder (new)")
+    p.add_argument("--seeds", type=int, default=d.seeds, help="systems in the batch: half basic, half learning")
+    p.add_argument("--duration", type=float, default=d.duration, help="simulated seconds of exploration")
+    p.add_argument("--seed", type=int, default=d.seed, help="the first system's seed (system b uses seed + b)")
+    p.add_argument("--tau", type=float, default=robot.tau, help="CPG time constant (s); period = 8.1128 tau")
+    p.add_argument("--control-steps", type=int, default=d.control_steps, help="neural steps of 0.01 s per control step")
+    p.add_argument("--every", type=int, default=d.every, help="record the exploration every this many neural steps")
+    p.add_argument("--checkpoint", type=float, default=d.checkpoint, help="seconds between the replay checkpoints")
+    p.add_argument("--speed-scale", type=float, default=None, help="E per m/s (default: 1 / hand-set gait speed)")
+    p.add_argument("--window", type=float, default=d.window, help="seconds of each replayed behaviour")
+    p.add_argument("--snapshots", type=int, default=d.snapshots, help="snapshots in the snapshot figure")
+    p.add_argument("--video-size", type=str, default="x".join(map(str, d.video_size)), help="frame size WxH")
+    p.add_argument("--frame-every", type=int, default=d.frame_every, help="render every this many control steps")
+    p.add_argument("--no-video", action="store_true", help="skip rendering (frames and MP4)")
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the neural steps (closed loop about 1.7x faster at batch 32; 0.5-1 min to compile)",
     )
-    return summary
+    args = p.parse_args(argv)
+    try:
+        width, height = (int(v) for v in args.video_size.lower().split("x"))
+    except ValueError:
+        p.error(f"--video-size must be WxH, got {args.video_size!r}")
+    names = ("seeds", "duration", "seed", "tau", "control_steps", "every", "checkpoint", "speed_scale", "window")
+    names += ("snapshots", "frame_every", "compile")
+    try:
+        settings = RobotSettings(
+            **{k: getattr(args, k) for k in names}, video_size=(width, height), video=not args.no_video
+        )
+    except ValueError as err:
+        p.error(str(err))
+    return args.out, settings
+
+
+def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
+    """A robot recipe: parse ``argv``, run :func:`explore_robot` into a new ``--out``, draw its
+    figures, save its ``summary.json``; returns the summary."""
+    out, settings = _parse(robot, argv, doc or __doc__)
+    new_out_folder(out)
+    # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
+    torch.set_num_threads(1)
+    result = explore_robot(robot, settings, out)
+    plot_robot_figures(result, out)
+    result.save(out / "summary.json")
+    best = result.best_E_in_a_visit
+    print(
+        f"{robot.name}: {settings.seeds} systems over {result.simulated_time_s:g} s; best E in a visit: basic "
+        f"{best['basic']}, learning {best['learning']}; "
+        f"best behaviour straightness {result.best_behaviour['window_path']['straightness']:.2f}; wrote {out}"
+    )
+    return result.to_json()

@@ -19,10 +19,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
 
-from .analysis.locomotion import LimbVisit  # noqa: E402
-from .analysis.visits import performance_histograms, stable_stretches  # noqa: E402
-from .blocks.constants import EPS_STABLE  # noqa: E402
+from ..blocks.constants import EPS_STABLE  # noqa: E402
+from .locomotion import LimbVisit  # noqa: E402
 from .plotting import PI_TICKS, _save, _wrap  # noqa: E402
+from .visits import performance_histograms, stable_stretches  # noqa: E402
 
 __all__ = [
     "HIGH_E",

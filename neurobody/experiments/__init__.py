@@ -1,0 +1,39 @@
+"""The paper's experiments as library code: each a function with typed settings (frozen
+dataclasses) and a typed result (:class:`~neurobody.experiments.results.Result`) that saves to and
+loads from JSON. The recipes in ``recipes/`` are thin command lines around them.
+
+* :mod:`~neurobody.experiments.massspring` -- the mass-spring with the paper's circuit around it;
+* :mod:`~neurobody.experiments.landscape` -- Figures 3-4 (:func:`landscape_study`);
+* :mod:`~neurobody.experiments.exploration` -- Figures 6-9, Figure 8's procedure and the claims'
+  verdicts (:func:`exploration_study`);
+* :mod:`~neurobody.experiments.sweep` -- the paper's ambiguous readings side by side;
+* :mod:`~neurobody.experiments.robots` -- the MuJoCo robots' exploration, replay and video
+  (imports dm_control, so not imported here);
+* :mod:`~neurobody.experiments.runs`, :mod:`~neurobody.experiments.results`,
+  :mod:`~neurobody.experiments.cli` -- what they share.
+
+This layer may use ``bodies`` and :mod:`neurobody.analysis`; the core (the rest of
+``neurobody``) imports neither.
+"""
+
+from .exploration import ExplorationSettings, ExplorationStudy, exploration_study
+from .landscape import LandscapeSettings, LandscapeStudy, landscape_study
+from .massspring import massspring_circuit
+from .results import Result
+from .runs import Stepping
+from .sweep import SweepResult, SweepSettings, sweep
+
+__all__ = [
+    "ExplorationSettings",
+    "ExplorationStudy",
+    "LandscapeSettings",
+    "LandscapeStudy",
+    "Result",
+    "Stepping",
+    "SweepResult",
+    "SweepSettings",
+    "exploration_study",
+    "landscape_study",
+    "massspring_circuit",
+    "sweep",
+]

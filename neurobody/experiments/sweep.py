@@ -1,0 +1,470 @@
+"""A sweep over the paper's ambiguous choices on the mass-spring system.
+
+Each named configuration in :data:`CONFIGURATIONS` is one reading of the paper
+(:class:`~neurobody.architectures.PaperConfig` fields; the geometry is the body's pre-stretch).
+For each, the sweep reports:
+
+1. *the basic landscape* (Figure 4's procedure, :mod:`neurobody.experiments.landscape`): a grid of
+   initial phases and one run from the in-phase point (0, 0) (each moved by a small random
+   deviation), at mu = 0 with learning off; the clusters of the converged end points (the
+   attractors), how many runs end near (0, 0) and whether the run started there stays (the
+   in-phase state is stable), the mass's radius at the end;
+2. *the wander at maximal chaoticity*: a few runs from random phases with mu held at 1 (z =
+   0.41, Figure 3's right end): the mean phase change per revolution of CPG 1 and the fraction
+   of the torus cells the Poincare points visit, after a transient, and how many runs still
+   move at the end (their phase change over the last revolutions above :data:`WANDERING_STEP`);
+3. with ``explore``, *the exploration statistics* of a short exploration of the basic and the
+   learning system (:mod:`neurobody.experiments.exploration`): visits per region, residence in
+   A, the highest performance, the reflex weights' growth, the claims (d) and (e).
+
+Batches: configurations that differ only in numbers the circuit takes per system
+(:data:`BATCHED`) run in one batch, with those numbers as per-system tensors; the readings that are
+strings (eq 6's amplitude, the phase definition, eq 10, eq 11's target) need a circuit, hence a
+compile, each. Stages 1 and 2 are one run per circuit (the grid at mu = 0 and the wander runs at
+mu = 1 side by side); with mu held there is no controller and with learning off no plasticity,
+so eq (10), E_d's start and eq (11)'s target do not enter them, and configurations differing
+only there share those runs (``landscape_runs_shared_by``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..analysis import REGIONS, Landscape, phase_grid, phase_wander, random_phases
+from ..architectures import PaperConfig
+from ..blocks.bifurcation import z_of_mu
+from ..blocks.constants import PERIOD
+from ..blocks.motor import homosynaptic_weights
+from ..recording import Run
+from ..simulator import Simulator
+from .exploration import ExplorationSettings, analyse, claim_d, claim_e, explore, pooled_kinds
+from .landscape import LandscapeDescription, describe_landscape, mass_radius, plot_grid_landscape
+from .massspring import massspring_circuit
+from .results import Result, strict_json, unsaved
+from .runs import DEFAULT_STEPPING, Stepping, complete_run
+
+__all__ = [
+    "BATCHED",
+    "CONFIGURATIONS",
+    "UNUSED_WITH_MU_HELD",
+    "WANDERING_STEP",
+    "SweepLandscape",
+    "SweepResult",
+    "SweepSettings",
+    "batch_config",
+    "batches",
+    "explorations",
+    "landscapes_and_wander",
+    "plot_sweep_figures",
+    "sweep",
+    "write_configuration_summaries",
+    "write_table",
+    "with_mu_held",
+]
+
+WORKING = PaperConfig()
+#: the readings swept: name -> (what it changes, the configuration)
+CONFIGURATIONS: dict[str, tuple[str, PaperConfig]] = {
+    "default": ("the working configuration: pre-stretch 2, -Ib, RMS eq (6), eq (10) as the text", WORKING),
+    "printed": ("the model as printed: pre-stretch 1, +Ib, |.| in eq (6), eq (10)'s Heaviside", PaperConfig.printed()),
+    "plus_ib": ("+Ib as printed in eq (4), pre-stretch 2", WORKING.with_(ib_sign=1.0)),
+    "prestretch_1.5": ("anchors at 1.5 rest lengths", WORKING.with_(prestretch=1.5)),
+    "prestretch_2.5": ("anchors at 2.5 rest lengths", WORKING.with_(prestretch=2.5)),
+    "prestretch_3": ("anchors at 3 rest lengths", WORKING.with_(prestretch=3.0)),
+    "abs_amplitude": ("eq (6) as printed, |I - Ibar|, with -Ib", WORKING.with_(amplitude="abs")),
+    "ed_printed": ("eq (10)'s printed Heaviside (E_d falls fast, rises slowly)", WORKING.with_(ed_rule="printed")),
+    "timing_phase": ("phases from interpolated zero-crossing times", WORKING.with_(phase_definition="timing")),
+    "phase_offset_0": ("the angle read-out without the offset pi", WORKING.with_(phase_offset=0.0)),
+    "reference_equilibrium": ("S^II relative to the equilibrium length 2", WORKING.with_(reference_length=2.0)),
+    "sensors_equilibrium": (
+        "S^Ia and S^II relative to and scaled by the equilibrium length 2",
+        WORKING.with_(reference_length=2.0, scale_length=2.0),
+    ),
+    "target_drive": ("eq (11)'s error relative to the CPG drive x^cpg", WORKING.with_(learning_target="drive")),
+    "narrow_landscape": (
+        "eq (20) with 2 sigma^2 = 0.4 (the caption's 'variance 0.4' as the exponent's denominator)",
+        WORKING.with_(variance=0.2),
+    ),
+}
+#: the PaperConfig fields the circuit takes per system (per-batch tensors [B]) in a sweep batch
+BATCHED = ("ib_sign", "phase_offset", "prestretch", "spindle_weight", "g", "reference_length", "scale_length")
+#: the fields that do not enter a run with mu held and learning off (no controller, no performance
+#: measure, no plasticity)
+UNUSED_WITH_MU_HELD = (
+    "ed_rule",
+    "initial_ed",
+    "learning_target",
+    "performance",
+    "centers",
+    "heights",
+    "variance",
+    "speed_scale",
+)
+#: a run still wanders at the end when its phase change per revolution there exceeds this (rad)
+WANDERING_STEP = 0.1
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """What the sweep runs.
+
+    Attributes:
+        names: the configurations (keys of :data:`CONFIGURATIONS`), in the order reported.
+        dt: the step of every configuration (the printed model's own is 0.001).
+        seed: seed of the grid's deviations and the random phases.
+        grid: grid points per axis (the paper: 20).
+        xi: std of the random deviation of each grid point (rad).
+        revolutions: run length of stages 1-2 in CPG periods (the paper: > 300).
+        wander_runs: initial conditions of the wander runs.
+        wander_mu: the mu of the wander runs (1: z = 0.41).
+        wander_after: the transient left out, in revolutions.
+        late: the revolutions at the end that tell if a run still moves.
+        bins: torus cells per axis for the cells visited.
+        every: sample the mass position every this many steps.
+        explore: also run a short exploration of each configuration (stage 3).
+        explore_periods, explore_seeds, explore_every: its length in periods, systems of each
+            kind, and sampling.
+    """
+
+    names: tuple[str, ...] = tuple(CONFIGURATIONS)
+    dt: float = WORKING.dt
+    seed: int = 0
+    grid: int = 6
+    xi: float = 0.01
+    revolutions: float = 120
+    wander_runs: int = 4
+    wander_mu: float = 1.0
+    wander_after: float = 20
+    late: float = 10
+    bins: int = 10
+    every: int = 50
+    explore: bool = False
+    explore_periods: float = 200
+    explore_seeds: int = 2
+    explore_every: int = 20
+
+    def __post_init__(self) -> None:
+        unknown = [n for n in self.names if n not in CONFIGURATIONS]
+        if unknown:
+            raise ValueError(f"unknown configuration(s) {', '.join(unknown)}; choose from {', '.join(CONFIGURATIONS)}")
+        if self.grid < 1 or self.wander_runs < 1 or self.bins < 1 or self.every < 1:
+            raise ValueError("grid, wander_runs, bins and every must be >= 1")
+        if not 0 <= self.wander_after < self.revolutions or not 0 < self.late <= self.revolutions:
+            raise ValueError("need 0 <= wander_after < revolutions and 0 < late <= revolutions")
+
+
+@dataclass(kw_only=True)
+class SweepLandscape(LandscapeDescription):
+    """Stage 1 of one configuration: its basic landscape on the sweep's grid."""
+
+    grid: int
+    revolutions: float
+
+
+@dataclass
+class SweepResult(Result):
+    """The sweep's result (``sweep_summary.json``): its settings, the batches it ran, and per
+    configuration its description, configuration, landscape, wander and (with ``explore``)
+    exploration. ``landscapes`` (not saved) holds each configuration's grid and wander
+    :class:`~neurobody.analysis.Landscape` for the figures."""
+
+    settings: dict[str, Any]
+    batches: list[dict[str, Any]]
+    wall_s: float
+    configurations: dict[str, dict[str, Any]]
+    landscapes: dict[str, tuple[Landscape, Landscape]] | None = unsaved()
+
+
+# -- batches ----------------------------------------------------------------------------------------
+def _key(config: PaperConfig, leave_out: Sequence[str] = ()) -> str:
+    fields = {k: v for k, v in config.summary().items() if k not in leave_out}
+    return json.dumps(fields, sort_keys=True, default=str)
+
+
+def batches(configs: dict[str, PaperConfig]) -> list[list[list[str]]]:
+    """The configurations grouped into batches: each batch holds the configurations equal in all
+    but the :data:`BATCHED` fields (one circuit), as units of names whose configurations are equal
+    in every field (one set of runs). Batches, units and names keep the order given."""
+    groups: dict[str, dict[str, list[str]]] = {}
+    for name, config in configs.items():
+        units = groups.setdefault(_key(config, BATCHED), {})
+        units.setdefault(_key(config), []).append(name)
+    return [list(units.values()) for units in groups.values()]
+
+
+def batch_config(configs: Sequence[PaperConfig], per_unit: int, **changes) -> PaperConfig:
+    """One circuit's configuration for units of ``per_unit`` systems each, one unit per
+    configuration in ``configs`` (equal in all but the :data:`BATCHED` fields), those fields as
+    per-system tensors; ``changes`` on top."""
+    per_system = {
+        f: torch.tensor([float(getattr(c, f)) for c in configs], dtype=torch.float64).repeat_interleave(per_unit)
+        for f in BATCHED
+    }
+    return configs[0].with_(**per_system, **changes)
+
+
+def with_mu_held(config: PaperConfig) -> PaperConfig:
+    """``config`` as a run with mu held and learning off sees it (:data:`UNUSED_WITH_MU_HELD` at
+    their defaults), so that configurations differing only there share those runs."""
+    return config.with_(**{f: getattr(WORKING, f) for f in UNUSED_WITH_MU_HELD})
+
+
+# -- stages 1 and 2 -------------------------------------------------------------------------------
+def _wander_statistics(settings: SweepSettings, run: Run, eps_stable: float) -> dict:
+    """How much the phases of the wander runs ``run`` (all at mu = ``wander_mu``) wander: the
+    phase change per revolution and the torus cells visited after the transient, and the phase
+    change over the last ``late`` revolutions (is the run still moving at the end?)."""
+    s = settings
+    ev = run.events["phase.phase"]
+    n = int(run.records.batch_size[0])
+    step, cells = phase_wander(ev.batch, ev.time, ev.values, n, s.wander_after * PERIOD, s.bins)
+    late, _ = phase_wander(ev.batch, ev.time, ev.values, n, run.t - s.late * PERIOD, s.bins)
+    return {
+        "mu": s.wander_mu,
+        "z": float(z_of_mu(torch.tensor(s.wander_mu), eps_stable)),
+        "runs": n,
+        "after_revolutions": s.wander_after,
+        "bins": s.bins,
+        "mean_phase_step_rad": float(step.nanmean()),
+        "cells_visited_fraction": float(cells.mean()),
+        "phase_step_per_run": step.tolist(),
+        "cells_visited_per_run": cells.tolist(),
+        "late_revolutions": s.late,
+        "late_phase_step_per_run": late.tolist(),
+        "runs_wandering_at_end": int((late > WANDERING_STEP).sum()),
+        "final_mass_radius_mean": float(mass_radius(run).mean()),
+    }
+
+
+def landscapes_and_wander(
+    settings: SweepSettings,
+    configs: dict[str, PaperConfig],
+    out: Path,
+    stepping: Stepping = DEFAULT_STEPPING,
+    resume: bool = False,
+) -> tuple[dict, list, dict[str, tuple[Landscape, Landscape]]]:
+    """The basic landscape and the wander at mu = ``wander_mu`` of every configuration: per batch
+    one run (saved in ``out / "runs"``) holding, per unit, the grid's systems (mu = 0) then the
+    wander runs. With ``resume`` a complete run already there is reused.
+
+    Returns the results per configuration name, a description of each batch, and the grid's and
+    the wander runs' landscapes per name."""
+    s = settings
+    # the grid, and one run from the in-phase point (up to the grid's deviation) that tells if it is stable
+    grid_phases = torch.cat([phase_grid(s.grid, s.xi, s.seed), phase_grid(1, s.xi, s.seed + 2)])
+    wander_phases = random_phases(s.wander_runs, s.seed + 1)
+    n_grid, per_unit = len(grid_phases), len(grid_phases) + len(wander_phases)
+    duration = s.revolutions * PERIOD
+    weights = homosynaptic_weights(3)
+    held = {n: with_mu_held(c) for n, c in configs.items()}
+    results, described, landscapes = {}, [], {}
+    for i, units in enumerate(batches(held)):
+        mu = torch.zeros(per_unit, dtype=torch.float64)
+        mu[n_grid:] = s.wander_mu
+        config = batch_config([held[u[0]] for u in units], per_unit, fixed_mu=mu.repeat(len(units)), learning=0.0)
+        phases = torch.cat([grid_phases, wander_phases]).repeat(len(units), 1)
+        circuit = massspring_circuit(config, initial_phase=phases)
+        sim = Simulator(circuit, s.dt, record=["body.com_pos"], every=s.every, **stepping.options())
+        print(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
+        start = time.perf_counter()
+        folder, label = Path(out) / "runs" / f"landscape_{i}", f"landscape {units}"
+        run = complete_run(folder, sim.steps_of(duration), label) if resume else None
+        run = run or sim.run(circuit.initial_state(len(phases)), duration, out_dir=folder, meta={"label": label})
+        wall = time.perf_counter() - start
+        described.append({"stage": "landscape", "units": units, "systems": len(phases), "wall_s": wall})
+        for u, names in enumerate(units):
+            grid = run.select(u * per_unit, u * per_unit + n_grid)
+            wander = run.select(u * per_unit + n_grid, (u + 1) * per_unit)
+            land = Landscape.from_events(grid.events["phase.phase"], grid_phases[:, 1:3], weights, duration)
+            wander_land = Landscape.from_events(wander.events["phase.phase"], wander_phases[:, 1:3], weights, duration)
+            landscape = SweepLandscape(
+                grid=s.grid, revolutions=s.revolutions, **describe_landscape(land, mass_radius(grid))
+            )
+            result = {
+                "landscape": landscape.to_json(),
+                "wander": _wander_statistics(s, wander, config.eps_stable),
+                "landscape_batch": i,
+                "landscape_runs_shared_by": names,
+            }
+            for name in names:
+                results[name] = result
+                landscapes[name] = (land, wander_land)
+    return results, described, landscapes
+
+
+# -- stage 3 ----------------------------------------------------------------------------------------
+def explorations(
+    settings: SweepSettings,
+    configs: dict[str, PaperConfig],
+    out: Path,
+    stepping: Stepping = DEFAULT_STEPPING,
+    resume: bool = False,
+) -> tuple[dict, list]:
+    """A short exploration of the basic and the learning system for every configuration
+    (:func:`~neurobody.experiments.exploration.explore`, one run per batch saved in
+    ``out / "runs"``, one block of systems per unit), with its statistics and claims (d) and (e).
+    Returns the results per name and the batches."""
+    s = settings
+    ex = ExplorationSettings(
+        periods=s.explore_periods, seeds=s.explore_seeds, seed=s.seed, every=s.explore_every, figure8=False
+    )
+    results, described = {}, []
+    for i, units in enumerate(batches(configs)):
+        per_unit = 2 * ex.seeds
+        config = batch_config([configs[u[0]] for u in units], per_unit)
+        print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
+        folder = Path(out) / "runs" / f"explore_{i}" / "run"
+        run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=resume, label=f"explore {units}")
+        described.append({"stage": "explore", "units": units, **timing})
+        for u, names in enumerate(units):
+            systems, visits, data = analyse(run.select(u * per_unit, (u + 1) * per_unit), ex.seeds)
+            kinds = pooled_kinds(visits, data, ex.seeds)
+            result = {
+                "periods": ex.periods,
+                "seeds": ex.seeds,
+                "kinds": {k: v["json"] for k, v in kinds.items()},
+                "systems": systems,
+                "claims": {
+                    "d": claim_d(kinds["basic"], systems),
+                    "e": claim_e(kinds["basic"], kinds["learning"], systems),
+                },
+                "explore_batch": i,
+                "runs_shared_by": names,
+            }
+            results.update(dict.fromkeys(names, result))
+    return results, described
+
+
+def sweep(
+    settings: SweepSettings, out: Path, stepping: Stepping = DEFAULT_STEPPING, resume: bool = False
+) -> SweepResult:
+    """Every stage for the configurations ``settings.names``, their runs saved in ``out / "runs"``
+    (with ``resume``, complete runs already there are reused)."""
+    configs = {name: CONFIGURATIONS[name][1].with_(dt=settings.dt) for name in settings.names}
+    start = time.perf_counter()
+    results, described, landscapes = landscapes_and_wander(settings, configs, out, stepping, resume)
+    if settings.explore:
+        explored, more = explorations(settings, configs, out, stepping, resume)
+        described += more
+        for name in configs:
+            results[name] = {**results[name], "explore": explored[name]}
+    results = {
+        name: {"description": CONFIGURATIONS[name][0], "config": configs[name].summary(), **results[name]}
+        for name in configs
+    }
+    return SweepResult(
+        settings={**asdict(settings), "stepping": asdict(stepping), "resume": resume},
+        batches=described,
+        wall_s=time.perf_counter() - start,
+        configurations=results,
+        landscapes=landscapes,
+    )
+
+
+# -- outputs ----------------------------------------------------------------------------------------
+def write_configuration_summaries(result: SweepResult, out: Path) -> None:
+    """Each configuration's ``out / name / summary.json``."""
+    for name, r in result.configurations.items():
+        (Path(out) / name).mkdir(parents=True, exist_ok=True)
+        (Path(out) / name / "summary.json").write_text(json.dumps(strict_json(r), indent=1, default=float))
+
+
+def plot_sweep_figures(result: SweepResult, out: Path) -> None:
+    """Each configuration's ``landscape.png`` (the grid's Poincare points and their density) and
+    ``wander.png`` (the same for the wander runs) in ``out / name``."""
+    if result.landscapes is None:
+        raise ValueError("a loaded SweepResult holds no landscapes: plot one computed in this process")
+    s = {k: v for k, v in result.settings.items() if k not in ("stepping", "resume")}
+    tag = f"{s['revolutions']:g} revolutions, dt={s['dt']:g}"
+    for name, (land, wander) in result.landscapes.items():
+        (Path(out) / name).mkdir(parents=True, exist_ok=True)
+        title = f"{name}: {s['grid']}x{s['grid']} grid and (0, 0), mu = 0, {tag}"
+        plot_grid_landscape(land, Path(out) / name / "landscape.png", title)
+        title = f"{name}: {s['wander_runs']} runs at mu = {s['wander_mu']:g}, {tag}"
+        plot_grid_landscape(wander, Path(out) / name / "wander.png", title)
+
+
+def _fmt(x: float | None, spec: str = ".2f") -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def _table_row(name: str, result: dict) -> str:
+    """One configuration's row of the table."""
+    land, wander = result["landscape"], result["wander"]
+    clusters = land["clusters"]
+    attractors = "; ".join(f"({c['center'][0]:+.2f}, {c['center'][1]:+.2f}) x{c['count']}" for c in clusters[:2])
+    if len(clusters) > 2:
+        attractors += f"; +{len(clusters) - 2} smaller"
+    cells = [
+        name,
+        attractors or "none",
+        f"{land['converged_runs']}/{land['systems']}",
+        f"{land['in_phase_runs']}",
+        {True: "yes", False: "no", None: "-"}[land["in_phase_stable"]],
+        _fmt(land["mean_phase_drift_rad"]),
+        _fmt(land["final_mass_radius_mean"]),
+        _fmt(wander["mean_phase_step_rad"]),
+        _fmt(100 * wander["cells_visited_fraction"], ".0f"),
+        f"{wander['runs_wandering_at_end']}/{wander['runs']}",
+    ]
+    if "explore" in result:
+        d, e = result["explore"]["claims"]["d"], result["explore"]["claims"]["e"]
+        cells += [
+            "/".join(str(d["visit_counts"][r]) for r in REGIONS),
+            f"{len(d['basic_seeds_locked_for_good'])}/{result['explore']['seeds']}",
+            _fmt(sum(e["time_in_A_learning"]) / len(e["time_in_A_learning"])),
+            f"{_fmt(e['max_E_basic'])} / {_fmt(e['max_E_learning'])}",
+            _fmt(e["max_abs_w_learning"], ".1f"),
+        ]
+    return "| " + " | ".join(cells) + " |"
+
+
+def write_table(result: SweepResult, path: Path) -> str:
+    """``sweep_table.md``: the settings, a legend and one row per configuration; returns the text."""
+    s = result.settings
+    head = [
+        "configuration",
+        "attractors (runs)",
+        "converged",
+        "end near (0,0)",
+        "in-phase stable",
+        "drift (rad)",
+        "mass radius",
+        f"step at mu={s['wander_mu']:g} (rad/rev)",
+        f"cells visited (% of {s['bins']}x{s['bins']})",
+        "still moving",
+    ]
+    if s["explore"]:
+        head += ["basic visits A/B/C/D", "basic locked", "learning: time in A", "max E basic / learning", "max abs w"]
+    lines = [
+        f"# Sweep: {s['grid']}x{s['grid']} grid and an in-phase run at mu = 0,"
+        f" {s['wander_runs']} runs at mu = {s['wander_mu']:g},"
+        f" {s['revolutions']:g} revolutions, dt = {s['dt']:g}"
+        + (
+            f"; exploration {s['explore_seeds']} seeds x {s['explore_periods']:g} periods per kind"
+            if s["explore"]
+            else ""
+        ),
+        "",
+        "Attractors: the largest clusters of the converged grid end points (centre (phi_12, phi_13), runs)."
+        " In-phase stable: the run started at (0, 0) ends there (also when nothing moves: see the drift, the"
+        " mean distance of the grid's end points from their starts). Step and cells: the wander runs' mean"
+        " phase change per revolution and the torus cells their Poincare points visit after"
+        f" {s['wander_after']:g} revolutions; still moving:"
+        f" runs whose step over the last {s['late']:g} revolutions exceeds {WANDERING_STEP:g} rad.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    lines += [_table_row(name, r) for name, r in result.configurations.items()]
+    text = "\n".join(lines) + "\n"
+    Path(path).write_text(text)
+    return text

@@ -1,0 +1,61 @@
+"""The layers stay strict: no recipe imports another recipe, and the core of ``neurobody`` (all but
+its experiments and analysis) imports neither ``bodies`` nor the analysis."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPES = ROOT / "recipes"
+PACKAGE = ROOT / "neurobody"
+
+
+def imported_modules(path: Path) -> set[str]:
+    """The absolute names of the modules ``path`` imports (relative imports resolved against its
+    package)."""
+    package = list(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package[: len(package) - node.level + 1] if node.level else []
+            module = ".".join(base + ([node.module] if node.module else []))
+            names.add(module)
+            names.update(f"{module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def test_imported_modules_resolves_relative_imports():
+    assert "neurobody.analysis.visits" in imported_modules(PACKAGE / "analysis" / "plotting.py")
+    assert "bodies.massspring.MassSpring" in imported_modules(PACKAGE / "experiments" / "massspring.py")
+
+
+def test_no_recipe_imports_another_recipe():
+    recipes = {p.stem for p in RECIPES.glob("*.py")}
+    assert recipes, "no recipes found"
+    for path in RECIPES.glob("*.py"):
+        others = {m.split(".")[0] for m in imported_modules(path)} & (recipes | {"recipes"})
+        assert not others, f"{path.name} imports the recipe(s) {sorted(others)}"
+
+
+def test_core_imports_neither_bodies_nor_analysis():
+    layers = ("experiments", "analysis")
+    core = [p for p in PACKAGE.rglob("*.py") if p.relative_to(PACKAGE).parts[0] not in layers]
+    assert len(core) > 10
+    for path in core:
+        bad = sorted(
+            m
+            for m in imported_modules(path)
+            if m.split(".")[0] == "bodies" or m.startswith(("neurobody.analysis", "neurobody.experiments"))
+        )
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+def test_bodies_know_no_architecture():
+    for path in (ROOT / "bodies").glob("*.py"):
+        bad = sorted(
+            m for m in imported_modules(path) if m.startswith(("neurobody.architectures", "neurobody.experiments"))
+        )
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
