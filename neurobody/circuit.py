@@ -168,6 +168,27 @@ class Circuit(nn.Module):
         self._order = self._feedthrough_order()
         self._build_tables()
 
+    def rewired(self, blocks: Mapping[str, Block] | None = None, wires: Iterable[str | tuple] = ()) -> Circuit:
+        """A new circuit with ``blocks`` added and ``wires`` feeding their destination inputs in
+        place of whatever fed them here (a wire, a constant or a disconnection); every other
+        connection as here. The blocks are shared with this circuit (they hold parameters only).
+
+        Raises:
+            WiringError: a block name already taken, or any error of the new wiring.
+        """
+        added = dict(blocks or {})
+        taken = sorted(set(added) & set(self.blocks))
+        if taken:
+            raise WiringError(f"block name(s) {', '.join(taken)} already in the circuit")
+        new = [_parse_wire(w) for w in wires]
+        replaced = {dst for _, dst in new}
+        return Circuit(
+            {**dict(self.blocks.items()), **added},
+            [(src, dst) for dst, src in self._sources.items() if dst not in replaced] + new,
+            constants={str(dst): getattr(self, buf) for dst, buf in self._constants.items() if dst not in replaced},
+            disconnected=[str(dst) for dst in self._disconnected if dst not in replaced],
+        )
+
     # -- construction helpers ------------------------------------------------------------------
     def _port(self, ref: PortRef, kind: str) -> Port:
         return self.blocks[ref.block].ports(kind)[ref.port]

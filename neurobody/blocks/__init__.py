@@ -9,6 +9,7 @@
 * :mod:`.performance` -- the phase landscape, eqs (20)-(23), and the speed, eqs (24)-(25);
 * :mod:`.phase` -- phase differences of the CPGs (section 4.1);
 * :mod:`.filters` -- low-pass filters (every running average);
+* :mod:`.held` -- a value written from outside between steps (an agent's action);
 * :mod:`.constants` -- the paper's constants.
 """
 
@@ -17,6 +18,7 @@ from .bifurcation import BifurcationController
 from .constants import EPS_COUPLING, EPS_STABLE, P_BVP, PERIOD, X_T, Y_T, Z_CHAOTIC, Z_STABLE
 from .cpg import CPG, LimitCycle, limit_cycle, phase_angle, wrap_angle
 from .filters import LowPass, lowpass
+from .held import HeldInput
 from .motor import AlphaMotorNeuron, homosynaptic_weights
 from .performance import PAPER_CENTERS, PAPER_HEIGHTS, LandscapePerformance, SpeedPerformance, landscape
 from .phase import PhaseMonitor
@@ -24,6 +26,7 @@ from .plasticity import ReflexPlasticity
 from .sam import SAM
 
 __all__ = [
+    "HeldInput",
     "CPG",
     "LimitCycle",
     "limit_cycle",
