@@ -30,7 +30,9 @@ Writes to ``--out``:
   ``summary.json``: per system kind and seed, visit counts and durations per region, residence,
   max E, the fraction of time in A, max |w|, whether exploration stopped for good (no exit after
   the last entry into the stable regime), the claims (d)-(f) of the reproduction with their
-  numbers, wall times and system-steps per second.
+  numbers, wall times and system-steps per second;
+* ``logs/exploration/``: E, mu, E_d and the visits of every system as scalars of a TorchRL logger
+  (``--logger``: CSV files by default, TensorBoard or Weights & Biases when installed).
 
     python recipes/massspring_explore.py                      # small default, a few minutes
     python recipes/massspring_explore.py --periods 4000 --seeds 4
@@ -52,6 +54,7 @@ from neurobody.experiments.exploration import (
     exploration_study,
     plot_exploration_figures,
 )
+from neurobody.experiments.metrics import LOGGERS, log_exploration, make_logger
 from neurobody.experiments.runs import new_out_folder
 
 SMALL = ExplorationSettings()
@@ -109,6 +112,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     s = p.add_argument_group("stepping")
     add_stepping_arguments(s)
     s.add_argument("--epoch-system", type=int, help="the system of Figure 6 (default: the one with most visits)")
+    p.add_argument(
+        "--logger",
+        choices=LOGGERS,
+        default="csv",
+        help="also log E, mu, E_d and the visits per system to a TorchRL logger in --out/logs (default csv)",
+    )
     args = p.parse_args(argv)
     preset = PAPER_SCALE if args.paper_scale else SMALL
     for key in PRESET:
@@ -144,8 +153,12 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(args.threads)
     new_out_folder(args.out)
     configuration = "printed" if args.printed else "working"
-    study = exploration_study(make_config(args), args.out, args.settings, stepping_of(args), configuration)
+    config = make_config(args)
+    study = exploration_study(config, args.out, args.settings, stepping_of(args), configuration)
     plot_exploration_figures(study, args.out)
+    logger = make_logger(args.logger, args.out / "logs", "exploration")
+    if logger is not None:
+        log_exploration(study, logger, config.dt)
     study.save(args.out / "summary.json")
     timing = study.exploration
     print(

@@ -13,6 +13,7 @@ import pytest
 
 from neurobody.blocks.constants import PERIOD
 from neurobody.experiments import ExplorationStudy, LandscapeStudy
+from neurobody.experiments.metrics import read_csv_series
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 STEPPING = ["--dt", "0.05", "--eager", "--no-progress"]
@@ -42,6 +43,9 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     loaded = ExplorationStudy.load(tmp_path / "ex" / "summary.json")
     assert loaded.to_json() == saved and loaded.claims["d"] == saved["claims"]["d"]
     assert loaded.figure8["grid"] == 2 and loaded.visits is None  # the figures' data is not saved
+    # the scalar series went to the CSV logger too, unthinned at this size
+    steps, values = read_csv_series(tmp_path / "ex" / "logs" / "exploration", "E/basic_0")
+    assert steps == sorted(steps) and max(values) == pytest.approx(saved["systems"][0]["max_E"], rel=1e-12)
 
 
 def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
