@@ -33,6 +33,11 @@ configurations x 41 systems: estimated at 6-8 minutes on this busy 2-core machin
 a minute to compile each circuit; 0.32 and 0.42 ms per step for 41 and 82 systems). ``--explore``
 adds one compiled run per circuit of the full configurations (6 for the full list).
 
+Each batch is a task that writes its own run folder: with Ray installed (``pip install -e
+".[ray]"``) the batches run as Ray tasks on a local Ray using this machine's cores (``--ray-cpus``
+to use fewer, ``--ray-address`` for a cluster), else, or with ``--workers local``, one after the
+other in this process; ``--resume`` skips the batches whose runs are complete either way.
+
 Writes to ``--out``: one folder per configuration (``summary.json``, ``landscape.png``: the grid's
 Poincare points and their density; ``wander.png``: the same for the mu = 1 runs), ``runs/`` (the
 batches' logs), ``sweep_summary.json`` and ``sweep_table.md`` (one row per configuration).
@@ -51,6 +56,7 @@ from pathlib import Path
 import torch
 
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of
+from neurobody.experiments.parallel import BACKENDS, Workers
 from neurobody.experiments.runs import new_out_folder
 from neurobody.experiments.sweep import (
     CONFIGURATIONS,
@@ -96,12 +102,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     e.add_argument("--explore-every", type=int, default=d.explore_every, help="sample every this many steps")
     s = p.add_argument_group("stepping")
     add_stepping_arguments(s)
+    w = p.add_argument_group("workers (each batch a task; its run folder its own)")
+    w.add_argument(
+        "--workers",
+        choices=BACKENDS,
+        default="auto",
+        help="auto: Ray tasks when Ray is installed (the ray extra), else one process (default auto)",
+    )
+    w.add_argument("--ray-address", help="a running Ray cluster's address (default: a local Ray on this machine)")
+    w.add_argument("--ray-cpus", type=int, help="CPUs of the local Ray (default: all; each task takes one)")
     args = p.parse_args(argv)
     names = list(CONFIGURATIONS) if args.configs == "all" else [n.strip() for n in args.configs.split(",")]
     fields = ("dt", "seed", "grid", "xi", "revolutions", "wander_runs", "wander_mu", "wander_after", "late", "bins")
     fields += ("every", "explore", "explore_periods", "explore_seeds", "explore_every")
     try:
         args.settings = SweepSettings(names=tuple(names), **{f: getattr(args, f) for f in fields})
+        args.workers = Workers(args.workers, args.ray_address, args.ray_cpus, args.threads)
     except ValueError as err:
         p.error(str(err))
     return args
@@ -115,7 +131,7 @@ def main(argv: list[str] | None = None) -> dict:
         return {}
     torch.set_num_threads(args.threads)
     new_out_folder(args.out, args.resume, hint=" (or --resume it)")
-    result = sweep(args.settings, args.out, stepping_of(args), resume=args.resume)
+    result = sweep(args.settings, args.out, stepping_of(args), args.resume, args.workers)
     write_configuration_summaries(result, args.out)
     plot_sweep_figures(result, args.out)
     result.save(args.out / "sweep_summary.json")

@@ -26,7 +26,7 @@ from neurobody.experiments.sweep import (
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 #: a tiny setting: eager, a coarse step, a 2 x 2 grid, a few revolutions
 TINY = ["--grid", "2", "--revolutions", "4", "--wander-runs", "2", "--wander-after", "1", "--late", "2"]
-TINY += ["--dt", "0.05", "--eager", "--no-progress"]
+TINY += ["--dt", "0.05", "--eager", "--no-progress", "--workers", "local"]
 
 
 @pytest.fixture

@@ -48,6 +48,7 @@ from ..simulator import Simulator
 from .exploration import ExplorationSettings, analyse, claim_d, claim_e, explore, pooled_kinds
 from .landscape import LandscapeDescription, describe_landscape, mass_radius, plot_grid_landscape
 from .massspring import massspring_circuit
+from .parallel import Workers, map_batches
 from .results import Result, strict_json, unsaved
 from .runs import DEFAULT_STEPPING, Stepping, complete_run
 
@@ -110,6 +111,8 @@ UNUSED_WITH_MU_HELD = (
 )
 #: a run still wanders at the end when its phase change per revolution there exceeds this (rad)
 WANDERING_STEP = 0.1
+#: the batches one after the other in this process
+LOCAL = Workers(backend="local")
 
 
 @dataclass(frozen=True)
@@ -244,19 +247,18 @@ def _wander_statistics(settings: SweepSettings, run: Run, eps_stable: float) -> 
     }
 
 
-def landscapes_and_wander(
+def _landscape_batch(
+    i: int,
+    units: list[list[str]],
+    held: dict[str, PaperConfig],
     settings: SweepSettings,
-    configs: dict[str, PaperConfig],
     out: Path,
-    stepping: Stepping = DEFAULT_STEPPING,
-    resume: bool = False,
-) -> tuple[dict, list, dict[str, tuple[Landscape, Landscape]]]:
-    """The basic landscape and the wander at mu = ``wander_mu`` of every configuration: per batch
-    one run (saved in ``out / "runs"``) holding, per unit, the grid's systems (mu = 0) then the
-    wander runs. With ``resume`` a complete run already there is reused.
-
-    Returns the results per configuration name, a description of each batch, and the grid's and
-    the wander runs' landscapes per name."""
+    stepping: Stepping,
+    resume: bool,
+) -> tuple[dict, dict, dict]:
+    """Stages 1-2 of one batch (``held``: the configurations as runs with mu held see them):
+    one run in ``out / "runs" / f"landscape_{i}"`` holding, per unit, the grid's systems (mu = 0)
+    then the wander runs. Returns the results and landscapes per name and the batch's description."""
     s = settings
     # the grid, and one run from the in-phase point (up to the grid's deviation) that tells if it is stable
     grid_phases = torch.cat([phase_grid(s.grid, s.xi, s.seed), phase_grid(1, s.xi, s.seed + 2)])
@@ -264,95 +266,136 @@ def landscapes_and_wander(
     n_grid, per_unit = len(grid_phases), len(grid_phases) + len(wander_phases)
     duration = s.revolutions * PERIOD
     weights = homosynaptic_weights(3)
+    mu = torch.zeros(per_unit, dtype=torch.float64)
+    mu[n_grid:] = s.wander_mu
+    config = batch_config([held[u[0]] for u in units], per_unit, fixed_mu=mu.repeat(len(units)), learning=0.0)
+    phases = torch.cat([grid_phases, wander_phases]).repeat(len(units), 1)
+    circuit = massspring_circuit(config, initial_phase=phases)
+    sim = Simulator(circuit, s.dt, record=["body.com_pos"], every=s.every, **stepping.options())
+    print(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
+    start = time.perf_counter()
+    folder, label = Path(out) / "runs" / f"landscape_{i}", f"landscape {units}"
+    run = complete_run(folder, sim.steps_of(duration), label) if resume else None
+    run = run or sim.run(circuit.initial_state(len(phases)), duration, out_dir=folder, meta={"label": label})
+    described = {"stage": "landscape", "units": units, "systems": len(phases), "wall_s": time.perf_counter() - start}
+    results, landscapes = {}, {}
+    for u, names in enumerate(units):
+        grid = run.select(u * per_unit, u * per_unit + n_grid)
+        wander = run.select(u * per_unit + n_grid, (u + 1) * per_unit)
+        land = Landscape.from_events(grid.events["phase.phase"], grid_phases[:, 1:3], weights, duration)
+        wander_land = Landscape.from_events(wander.events["phase.phase"], wander_phases[:, 1:3], weights, duration)
+        landscape = SweepLandscape(
+            grid=s.grid, revolutions=s.revolutions, **describe_landscape(land, mass_radius(grid))
+        )
+        result = {
+            "landscape": landscape.to_json(),
+            "wander": _wander_statistics(s, wander, config.eps_stable),
+            "landscape_batch": i,
+            "landscape_runs_shared_by": names,
+        }
+        for name in names:
+            results[name] = result
+            landscapes[name] = (land, wander_land)
+    return results, described, landscapes
+
+
+def landscapes_and_wander(
+    settings: SweepSettings,
+    configs: dict[str, PaperConfig],
+    out: Path,
+    stepping: Stepping = DEFAULT_STEPPING,
+    resume: bool = False,
+    workers: Workers = LOCAL,
+) -> tuple[dict, list, dict[str, tuple[Landscape, Landscape]]]:
+    """The basic landscape and the wander at mu = ``wander_mu`` of every configuration: per batch
+    one run (saved in ``out / "runs"``, a task of ``workers``) holding, per unit, the grid's
+    systems (mu = 0) then the wander runs. With ``resume`` a complete run already there is reused.
+
+    Returns the results per configuration name, a description of each batch, and the grid's and
+    the wander runs' landscapes per name."""
     held = {n: with_mu_held(c) for n, c in configs.items()}
+    calls = [(i, units, held, settings, out, stepping, resume) for i, units in enumerate(batches(held))]
     results, described, landscapes = {}, [], {}
-    for i, units in enumerate(batches(held)):
-        mu = torch.zeros(per_unit, dtype=torch.float64)
-        mu[n_grid:] = s.wander_mu
-        config = batch_config([held[u[0]] for u in units], per_unit, fixed_mu=mu.repeat(len(units)), learning=0.0)
-        phases = torch.cat([grid_phases, wander_phases]).repeat(len(units), 1)
-        circuit = massspring_circuit(config, initial_phase=phases)
-        sim = Simulator(circuit, s.dt, record=["body.com_pos"], every=s.every, **stepping.options())
-        print(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
-        start = time.perf_counter()
-        folder, label = Path(out) / "runs" / f"landscape_{i}", f"landscape {units}"
-        run = complete_run(folder, sim.steps_of(duration), label) if resume else None
-        run = run or sim.run(circuit.initial_state(len(phases)), duration, out_dir=folder, meta={"label": label})
-        wall = time.perf_counter() - start
-        described.append({"stage": "landscape", "units": units, "systems": len(phases), "wall_s": wall})
-        for u, names in enumerate(units):
-            grid = run.select(u * per_unit, u * per_unit + n_grid)
-            wander = run.select(u * per_unit + n_grid, (u + 1) * per_unit)
-            land = Landscape.from_events(grid.events["phase.phase"], grid_phases[:, 1:3], weights, duration)
-            wander_land = Landscape.from_events(wander.events["phase.phase"], wander_phases[:, 1:3], weights, duration)
-            landscape = SweepLandscape(
-                grid=s.grid, revolutions=s.revolutions, **describe_landscape(land, mass_radius(grid))
-            )
-            result = {
-                "landscape": landscape.to_json(),
-                "wander": _wander_statistics(s, wander, config.eps_stable),
-                "landscape_batch": i,
-                "landscape_runs_shared_by": names,
-            }
-            for name in names:
-                results[name] = result
-                landscapes[name] = (land, wander_land)
+    for r, d, lands in map_batches(_landscape_batch, calls, workers):
+        results.update(r)
+        described.append(d)
+        landscapes.update(lands)
     return results, described, landscapes
 
 
 # -- stage 3 ----------------------------------------------------------------------------------------
+def _exploration_batch(
+    i: int,
+    units: list[list[str]],
+    configs: dict[str, PaperConfig],
+    settings: SweepSettings,
+    out: Path,
+    stepping: Stepping,
+    resume: bool,
+) -> tuple[dict, dict]:
+    """Stage 3 of one batch: one exploration run in ``out / "runs" / f"explore_{i}" / "run"``, one
+    block of systems per unit. Returns the results per name and the batch's description."""
+    s = settings
+    ex = ExplorationSettings(
+        periods=s.explore_periods, seeds=s.explore_seeds, seed=s.seed, every=s.explore_every, figure8=False
+    )
+    per_unit = 2 * ex.seeds
+    config = batch_config([configs[u[0]] for u in units], per_unit)
+    print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
+    folder = Path(out) / "runs" / f"explore_{i}" / "run"
+    run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=resume, label=f"explore {units}")
+    results = {}
+    for u, names in enumerate(units):
+        systems, visits, data = analyse(run.select(u * per_unit, (u + 1) * per_unit), ex.seeds)
+        kinds = pooled_kinds(visits, data, ex.seeds)
+        result = {
+            "periods": ex.periods,
+            "seeds": ex.seeds,
+            "kinds": {k: v["json"] for k, v in kinds.items()},
+            "systems": systems,
+            "claims": {"d": claim_d(kinds["basic"], systems), "e": claim_e(kinds["basic"], kinds["learning"], systems)},
+            "explore_batch": i,
+            "runs_shared_by": names,
+        }
+        results.update(dict.fromkeys(names, result))
+    return results, {"stage": "explore", "units": units, **timing}
+
+
 def explorations(
     settings: SweepSettings,
     configs: dict[str, PaperConfig],
     out: Path,
     stepping: Stepping = DEFAULT_STEPPING,
     resume: bool = False,
+    workers: Workers = LOCAL,
 ) -> tuple[dict, list]:
     """A short exploration of the basic and the learning system for every configuration
     (:func:`~neurobody.experiments.exploration.explore`, one run per batch saved in
-    ``out / "runs"``, one block of systems per unit), with its statistics and claims (d) and (e).
+    ``out / "runs"``, a task of ``workers``), with its statistics and claims (d) and (e).
     Returns the results per name and the batches."""
-    s = settings
-    ex = ExplorationSettings(
-        periods=s.explore_periods, seeds=s.explore_seeds, seed=s.seed, every=s.explore_every, figure8=False
-    )
+    calls = [(i, units, configs, settings, out, stepping, resume) for i, units in enumerate(batches(configs))]
     results, described = {}, []
-    for i, units in enumerate(batches(configs)):
-        per_unit = 2 * ex.seeds
-        config = batch_config([configs[u[0]] for u in units], per_unit)
-        print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
-        folder = Path(out) / "runs" / f"explore_{i}" / "run"
-        run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=resume, label=f"explore {units}")
-        described.append({"stage": "explore", "units": units, **timing})
-        for u, names in enumerate(units):
-            systems, visits, data = analyse(run.select(u * per_unit, (u + 1) * per_unit), ex.seeds)
-            kinds = pooled_kinds(visits, data, ex.seeds)
-            result = {
-                "periods": ex.periods,
-                "seeds": ex.seeds,
-                "kinds": {k: v["json"] for k, v in kinds.items()},
-                "systems": systems,
-                "claims": {
-                    "d": claim_d(kinds["basic"], systems),
-                    "e": claim_e(kinds["basic"], kinds["learning"], systems),
-                },
-                "explore_batch": i,
-                "runs_shared_by": names,
-            }
-            results.update(dict.fromkeys(names, result))
+    for r, d in map_batches(_exploration_batch, calls, workers):
+        results.update(r)
+        described.append(d)
     return results, described
 
 
 def sweep(
-    settings: SweepSettings, out: Path, stepping: Stepping = DEFAULT_STEPPING, resume: bool = False
+    settings: SweepSettings,
+    out: Path,
+    stepping: Stepping = DEFAULT_STEPPING,
+    resume: bool = False,
+    workers: Workers = LOCAL,
 ) -> SweepResult:
     """Every stage for the configurations ``settings.names``, their runs saved in ``out / "runs"``
-    (with ``resume``, complete runs already there are reused)."""
+    (with ``resume``, complete runs already there are reused), each batch a task of ``workers``
+    (Ray tasks or this process)."""
     configs = {name: CONFIGURATIONS[name][1].with_(dt=settings.dt) for name in settings.names}
     start = time.perf_counter()
-    results, described, landscapes = landscapes_and_wander(settings, configs, out, stepping, resume)
+    results, described, landscapes = landscapes_and_wander(settings, configs, out, stepping, resume, workers)
     if settings.explore:
-        explored, more = explorations(settings, configs, out, stepping, resume)
+        explored, more = explorations(settings, configs, out, stepping, resume, workers)
         described += more
         for name in configs:
             results[name] = {**results[name], "explore": explored[name]}

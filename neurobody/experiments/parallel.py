@@ -1,0 +1,94 @@
+"""Where an experiment's batches run: as Ray tasks (a local Ray on this machine's cores, or a
+cluster by address) when Ray is installed, else one after the other in this process.
+
+Each task is one batch that writes its own run folder, so a resumed experiment skips the batches
+whose runs are complete (:func:`~neurobody.experiments.runs.complete_run`) whichever ran them.
+Ray is an optional extra (``pip install -e ".[ray]"``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar
+
+import torch
+
+__all__ = ["BACKENDS", "Workers", "map_batches", "ray_available"]
+
+T = TypeVar("T")
+#: ``"auto"``: Ray when installed, else this process; ``"ray"``: Ray (an error if missing);
+#: ``"local"``: this process
+BACKENDS = ("auto", "ray", "local")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def ray_available() -> bool:
+    """Whether Ray can be imported."""
+    return importlib.util.find_spec("ray") is not None
+
+
+@dataclass(frozen=True)
+class Workers:
+    """Where batches run.
+
+    Attributes:
+        backend: one of :data:`BACKENDS`.
+        address: a running Ray cluster's address (``ray.init(address=...)``); ``None`` starts a
+            local Ray on this machine (unless one is already initialised in this process).
+        num_cpus: the CPUs of a local Ray (default: all of this machine's); each task takes one.
+        threads: torch threads in each task.
+    """
+
+    backend: str = "auto"
+    address: str | None = None
+    num_cpus: int | None = None
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ValueError(f"Workers.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.backend == "ray" and not ray_available():
+            raise ValueError("Workers.backend 'ray' needs Ray: pip install -e '.[ray]'")
+        if (self.num_cpus is not None and self.num_cpus < 1) or self.threads < 1:
+            raise ValueError("Workers.num_cpus and threads must be >= 1")
+
+    @property
+    def uses_ray(self) -> bool:
+        return self.backend == "ray" or (self.backend == "auto" and ray_available())
+
+    def runtime_env(self) -> dict:
+        """A local Ray's runtime environment: the workers import neurobody and bodies from this
+        checkout, as the driver does, with ``threads`` OpenMP threads."""
+        path = os.pathsep.join([str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+        return {"env_vars": {"PYTHONPATH": path, "OMP_NUM_THREADS": str(self.threads)}}
+
+
+def _in_task(fn: Callable[..., T], threads: int, args: tuple) -> T:
+    torch.set_num_threads(threads)
+    return fn(*args)
+
+
+def map_batches(fn: Callable[..., T], calls: Sequence[tuple], workers: Workers = Workers()) -> list[T]:
+    """``fn(*args)`` for each ``args`` in ``calls``, in order: as Ray tasks (one CPU each) when
+    ``workers`` uses Ray, else in this process. ``fn`` and its arguments must pickle (a
+    module-level function, plain data). A local Ray started here is shut down after."""
+    if not workers.uses_ray or not calls:
+        return [fn(*args) for args in calls]
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        if workers.address is None:
+            ray.init(num_cpus=workers.num_cpus, include_dashboard=False, runtime_env=workers.runtime_env())
+        else:
+            ray.init(address=workers.address)
+    try:
+        task = ray.remote(num_cpus=1)(_in_task)
+        return ray.get([task.remote(fn, workers.threads, tuple(args)) for args in calls])
+    finally:
+        if started:
+            ray.shutdown()

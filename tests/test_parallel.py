@@ -1,0 +1,65 @@
+"""Batches as Ray tasks (neurobody.experiments.parallel): a tiny sweep on a local Ray gives what the
+same sweep gives in one process, and a resumed one reuses the complete runs whichever ran them."""
+
+from __future__ import annotations
+
+import pytest
+
+from neurobody.experiments.parallel import Workers, map_batches, ray_available
+from neurobody.experiments.runs import Stepping
+from neurobody.experiments.sweep import SweepSettings, sweep
+
+TINY = SweepSettings(
+    names=("default", "prestretch_3", "ed_printed"),
+    grid=2,
+    revolutions=4,
+    wander_runs=2,
+    wander_after=1,
+    late=2,
+    dt=0.05,
+    explore=True,
+    explore_periods=4,
+    explore_seeds=1,
+)
+EAGER = Stepping(eager=True, progress=False)
+#: what the batch descriptions hold besides timings
+SAME = ("stage", "units", "systems", "steps")
+
+
+def _pow(x: int, p: int) -> int:
+    return x**p
+
+
+def test_local_batches_run_in_order_and_bad_workers_are_refused():
+    assert map_batches(_pow, [(2, 3), (3, 2)], Workers("local")) == [8, 9]
+    with pytest.raises(ValueError, match="backend must be one of"):
+        Workers("threads")
+    with pytest.raises(ValueError, match="num_cpus and threads"):
+        Workers("local", num_cpus=0)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not ray_available(), reason="Ray is not installed (the ray extra)")
+def test_a_sweep_on_local_ray_equals_the_sweep_in_one_process(tmp_path):
+    import ray
+
+    ray_workers = Workers("ray", num_cpus=2)
+    # one local Ray for both Ray sweeps (map_batches starts one only when none is running)
+    ray.init(num_cpus=2, include_dashboard=False, runtime_env=ray_workers.runtime_env())
+    try:
+        _compare(tmp_path, ray_workers)
+    finally:
+        ray.shutdown()
+
+
+def _compare(tmp_path, ray_workers: Workers) -> None:
+    on_ray = sweep(TINY, tmp_path / "ray", EAGER, workers=ray_workers)
+    local = sweep(TINY, tmp_path / "local", EAGER, workers=Workers("local"))
+    # compared as saved (NaN, where a kind had no visits, as null: NaN != NaN)
+    assert on_ray.to_json()["configurations"] == local.to_json()["configurations"]
+    strip = [[{k: b[k] for k in SAME if k in b} for b in r.batches] for r in (on_ray, local)]
+    assert strip[0] == strip[1] and len(strip[0]) == 3  # 1 landscape batch, 2 exploration batches
+    # resumed on Ray from the runs the local sweep wrote: every batch reused
+    again = sweep(TINY, tmp_path / "local", EAGER, resume=True, workers=ray_workers)
+    assert [b.get("reused") is not None for b in again.batches if b["stage"] == "explore"] == [True, True]
+    assert again.to_json()["configurations"] == local.to_json()["configurations"]
