@@ -5,7 +5,10 @@
 * :mod:`bodies.mujoco_body` -- any MJCF model with antagonistic muscle pairs, an external body
   advanced by MuJoCo; :mod:`bodies.swimmer` (section 4.5.1), :mod:`bodies.quadruped`
   (section 4.6) and :mod:`bodies.suite` (dm_control's suite models) build on it. They import
-  dm_control, so they are not imported here.
+  dm_control, so they are not imported here;
+* :mod:`bodies.torchrl_body` -- any TorchRL environment with continuous actions (dm_control's
+  ``cheetah`` through ``DMControlEnv``) as an external body, its joints driven by the paper's
+  muscles through a declared map.
 """
 
 from .massspring import MassSpring

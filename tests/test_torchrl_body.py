@@ -1,0 +1,82 @@
+"""A TorchRL environment as an external body (bodies.torchrl_body): dm_control's cheetah under the
+paper's circuit, a batch equal to single runs, the declared muscle map, bad input named."""
+
+from __future__ import annotations
+
+import math
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
+from torchrl.envs import DMControlEnv, SerialEnv  # noqa: E402
+
+from bodies.torchrl_body import JointSignals, MuscleMap, TorchRLBody, dm_control_map  # noqa: E402
+from neurobody.architectures import paper_circuit  # noqa: E402
+from neurobody.body import HeldBody  # noqa: E402
+from neurobody.experiments.robots import robot_config  # noqa: E402
+from neurobody.simulator import Simulator  # noqa: E402
+
+KEYS = ["performance.E", "controller.mu", "cpg.x", "body.length", "body.ib", "body.com_vel", "body.com_pos"]
+
+
+def _cheetah() -> DMControlEnv:
+    return DMControlEnv("cheetah", "run", time_limit=math.inf)
+
+
+def _closed_loop(env, batch: int, learning, phases) -> Simulator:
+    body = TorchRLBody(env, dm_control_map(_cheetah()), control_dt=0.01)
+    config = robot_config(0.2, speed_scale=0.1, learning=learning)
+    circuit = paper_circuit(HeldBody.like(body), config, initial_phase=phases)
+    return Simulator(circuit, 0.01, record=KEYS, every=2, control_steps=1, body=body, progress=False)
+
+
+def test_the_cheetah_steps_under_the_circuit_and_a_batch_equals_single_runs():
+    phases = (2 * torch.rand(2, 12, generator=torch.Generator().manual_seed(1), dtype=torch.float64) - 1) * math.pi
+    learning = torch.tensor([0.0, 1.0], dtype=torch.float64)
+    serial = SerialEnv(2, _cheetah)
+    serial.set_seed(7)
+    sim = _closed_loop(serial, 2, learning, phases)
+    batched = sim.run(sim.circuit.initial_state(2), 0.3)
+    assert batched.records["body", "length"].shape == (2, 16, 12)
+    seed = 7
+    for b in range(2):
+        env = _cheetah()
+        seed = env.set_seed(seed)  # a SerialEnv seeds its k-th body with the k-th seed of this chain
+        one = _closed_loop(env, 1, float(learning[b]), phases[b : b + 1])
+        single = one.run(one.circuit.initial_state(1), 0.3)
+        for key in KEYS:
+            block, port = key.split(".")
+            torch.testing.assert_close(
+                batched.records[block, port][b : b + 1], single.records[block, port], rtol=0, atol=1e-10
+            )
+    assert float(batched.records["body", "com_vel"].abs().max()) > 1e-3  # the body moved
+
+
+def test_the_muscle_map_gives_antagonists_and_a_torque_from_their_stiffness_difference():
+    joints = (JointSignals(("q", 0), ("qd", 0)),)
+    m = MuscleMap(joints, ("qd", (0,)), moment_arm=0.5, damping=0.0)
+    obs = TensorDict({"q": torch.tensor([[0.2]]), "qd": torch.tensor([[1.0]])}, batch_size=[1])
+    length, velocity = m.muscles(obs)
+    torch.testing.assert_close(length, torch.tensor([[1.9, 2.1]], dtype=torch.float64))
+    torch.testing.assert_close(velocity, torch.tensor([[-0.5, 0.5]], dtype=torch.float64))
+    # equal stiffness: the pair pulls the joint back to q = 0 (a^2 (k_f + k_e) q = 0.5 * 2 * 0.1)
+    torch.testing.assert_close(m.action(obs, torch.zeros(1, 2)), torch.tensor([[-0.1]], dtype=torch.float64))
+    stiff_flexor = torch.tensor([[10.0, 0.0]])
+    assert float(m.action(obs, stiff_flexor)) > 0
+    with pytest.raises(ValueError, match="moment_arm must be > 0"):
+        MuscleMap(joints, ("qd", (0,)), moment_arm=0.0)
+
+
+def test_a_mismatched_map_or_step_is_named():
+    env = _cheetah()
+    joints = (JointSignals(("position", 2), ("velocity", 3)),)
+    with pytest.raises(ValueError, match="action has shape \\(6,\\), the muscle map 1 joints"):
+        TorchRLBody(env, MuscleMap(joints, ("velocity", (0,))))
+    body = TorchRLBody(env, dm_control_map(env))
+    with pytest.raises(ValueError, match="not a multiple of the environment's 0.01 s"):
+        body.advance(torch.zeros(1, 12), 0.015)
+    with pytest.raises(ValueError, match="SerialEnv is not a DMControlEnv"):
+        TorchRLBody(SerialEnv(1, _cheetah), dm_control_map(env))
