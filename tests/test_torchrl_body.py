@@ -80,3 +80,22 @@ def test_a_mismatched_map_or_step_is_named():
         body.advance(torch.zeros(1, 12), 0.015)
     with pytest.raises(ValueError, match="SerialEnv is not a DMControlEnv"):
         TorchRLBody(SerialEnv(1, _cheetah), dm_control_map(env))
+
+
+@pytest.mark.slow
+def test_cheetah_recipe_writes_its_figures_video_and_summary(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from neurobody.experiments.cheetah import CheetahExploration
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "recipes"))
+    recipe = __import__("cheetah_explore")
+    out = tmp_path / "cheetah"
+    summary = recipe.main(["--out", str(out), "--seeds", "2", "--duration", "1", "--video-seconds", "0.5"])
+    for name in ("time_courses.png", "distance.png", "summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert CheetahExploration.load(out / "summary.json").to_json() == summary
+    assert summary["simulated_time_s"] == pytest.approx(1.0)
+    assert summary["replay_max_abs_E_difference"] == 0.0  # the replay retraces the batch
+    if summary["render_error"] is None:
+        assert (out / "best_behaviour.mp4").stat().st_size > 0

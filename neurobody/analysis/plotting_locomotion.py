@@ -34,6 +34,7 @@ __all__ = [
     "plot_visit_performance",
     "plot_snapshots",
     "plot_oscillations",
+    "plot_distance",
 ]
 
 #: Figure 11's thresholds: E < LOW_E is very poor (black), E > HIGH_E high performing (red).
@@ -303,4 +304,27 @@ def plot_oscillations(behaviours: Sequence[Oscillations], path: str | Path, titl
         a3.set_ylabel(f"CPG 2-{x.shape[1]} output x")
         a3.set_aspect("equal", adjustable="datalim")
         a3.set_title(f"{'AB'[r % 2]}3 CPG outputs against CPG 1", fontsize=9)
+    _save(fig, path, title)
+
+
+def plot_distance(
+    time: np.ndarray,
+    position: np.ndarray,
+    columns: Sequence[tuple[str, Sequence[int]]],
+    path: str | Path,
+    title: str = "",
+) -> None:
+    """The forward distance covered by every system over time ``[T]`` (``position [B, T]``, m),
+    one line per system, the systems of each column group (e.g. basic, learning) side by side."""
+    t = np.asarray(time, dtype=float).reshape(-1)
+    x = np.asarray(position, dtype=float).reshape(-1, len(t))
+    fig, axes = plt.subplots(1, len(columns), figsize=(5 * len(columns), 3.2), squeeze=False, sharey=True)
+    for c, (label, members) in enumerate(columns):
+        ax = axes[0, c]
+        for b in members:
+            ax.plot(t, x[b], lw=0.9, label=f"system {b}")
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel("distance (m)")
     _save(fig, path, title)
