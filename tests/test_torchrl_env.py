@@ -84,3 +84,13 @@ def test_bad_ports_are_named():
         circuit.rewired({"cpg": HeldInput((1,))}, ["cpg.value -> cpg.z"])
     with pytest.raises(ValueError, match="action_bounds"):
         CircuitEnv(circuit, "cpg.z", ["phase.phi"], "performance.E", batch=1, dt=DT, action_bounds=(1.0, 0.0))
+
+
+def test_the_muscle_commands_can_be_the_action():
+    circuit = massspring_circuit(PaperConfig(learning=0.0), initial_phase=PHASES[:2])
+    env = CircuitEnv(circuit, "body.command", ["body.length"], "performance.E", batch=2, dt=DT, action_bounds=(-2, 2))
+    check_env_specs(env, seed=1)
+    assert env.action_spec.shape == (2, 3)
+    # the alpha motor neurons no longer drive the body: a zero command leaves it at rest
+    rollout = env.rollout(3, lambda td: td.set("action", torch.zeros(2, 3, dtype=torch.float64)))
+    torch.testing.assert_close(rollout["next", "body", "length"], torch.full((2, 3, 3), 2.0, dtype=torch.float64))
