@@ -29,8 +29,10 @@ Writes to ``--out``:
 * ``run/`` (the streamed TensorDict logs, events and final state), ``visits.csv`` and
   ``summary.json``: per system kind and seed, visit counts and durations per region, residence,
   max E, the fraction of time in A, max |w|, whether exploration stopped for good (no exit after
-  the last entry into the stable regime), the claims (d)-(f) of the reproduction with their
-  numbers, wall times and system-steps per second;
+  a last entry into the stable regime at least 100 periods, or a tenth of the run, before its
+  end), whether the mechanism works at all (no basic system locked, all four regions visited, mu
+  above 0.95 in every system, learning longer in A), the claims (d)-(f) of the reproduction with
+  their numbers, wall times and system-steps per second;
 * ``logs/exploration/``: E, mu, E_d and the visits of every system as scalars of a TorchRL logger
   (``--logger``: CSV files by default, TensorBoard or Weights & Biases when installed).
 
@@ -47,6 +49,7 @@ from pathlib import Path
 import torch
 
 from neurobody.architectures import PaperConfig
+from neurobody.architectures.paper import PRESETS
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of
 from neurobody.experiments.exploration import (
     PAPER_SCALE,
@@ -70,6 +73,8 @@ READINGS = (
     "learning_target",
     "prestretch",
     "variance",
+    "weight_bound",
+    "weight_decay",
 )
 
 
@@ -89,14 +94,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         " here (about 0.3-0.4 ms per step of the 8-system batch on 2 cores: some 8-11 h for the exploration,"
         " an hour or more for Figure 8)",
     )
-    g = p.add_argument_group("readings of the paper (PaperConfig fields; default: the working configuration)")
-    g.add_argument("--printed", action="store_true", help="start from the model as printed (it does not work)")
+    g = p.add_argument_group("readings of the paper (PaperConfig fields; default: the exploring configuration)")
+    g.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default="exploring",
+        help="the configuration to start from: exploring (the default; departures that make the exploration work,"
+        " see PaperConfig.exploring), working (every printed value, the readings that make the model move),"
+        " printed (the model as printed; it does not work)",
+    )
+    g.add_argument("--printed", action="store_true", help="the same as --preset printed")
     g.add_argument("--ib-sign", type=float, help="sign of S^Ib in eq (4) (working: -1, printed: +1)")
     g.add_argument("--ed-rule", choices=("text", "printed"), help="the reading of eq (10)")
     g.add_argument("--amplitude", choices=("rms", "abs"), help="the reading of eq (6)")
     g.add_argument("--phase-definition", choices=("angle", "timing"), help="the phase read-out")
     g.add_argument("--phase-offset", type=float, help="the angle read-out's offset (rad; default pi)")
     g.add_argument("--learning-target", choices=("alpha", "drive"), help="eq (11)'s target")
+    g.add_argument("--weight-bound", type=float, help="bound on each reflex weight row's norm (inf: eq 11 as printed)")
+    g.add_argument("--weight-decay", type=float, help="pull of the reflex weights towards the homosynaptic ones (1/s)")
     g.add_argument("--prestretch", type=float, help="anchor distance in rest lengths (working: 2, printed: 1)")
     g.add_argument(
         "--variance",
@@ -140,8 +155,8 @@ def settings_of(args: argparse.Namespace) -> ExplorationSettings:
 
 
 def make_config(args: argparse.Namespace) -> PaperConfig:
-    """The working configuration (or the printed one) with the readings given on the command line."""
-    config = PaperConfig.printed() if args.printed else PaperConfig()
+    """The chosen preset (``--preset``, or ``--printed``) with the readings given on the command line."""
+    config = PRESETS["printed" if args.printed else args.preset]()
     changes = {k: getattr(args, k) for k in READINGS if getattr(args, k) is not None}
     if args.dt is not None:
         changes["dt"] = args.dt
@@ -152,7 +167,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
     new_out_folder(args.out)
-    configuration = "printed" if args.printed else "working"
+    configuration = "printed" if args.printed else args.preset
     config = make_config(args)
     study = exploration_study(config, args.out, args.settings, stepping_of(args), configuration)
     plot_exploration_figures(study, args.out)
@@ -165,8 +180,10 @@ def main(argv: list[str] | None = None) -> dict:
         f"exploration: compile {timing['compile_s']:.0f} s, run {timing['wall_s']:.0f} s,"
         f" {timing['system_steps_per_s']:.0f} system-steps/s ({timing['us_per_batch_step']:.0f} us per batch step)"
     )
+    print(f"configuration: {configuration}")
     for name, claim in study.claims.items():
-        print(f"claim ({name}): {'supported' if claim['supported'] else 'not supported'}")
+        label = "the mechanism (issue 8's test)" if name == "mechanism" else f"claim ({name})"
+        print(f"{label}: {'supported' if claim['supported'] else 'not supported'}")
     print(f"wrote {args.out}/fig6-9 PNGs, visits.csv, summary.json")
     return study.to_json()
 

@@ -11,9 +11,11 @@ All runs of a figure are one batch. Writes to ``--out``: ``fig4_landscape.png``,
 ``fig3_poincare_mu.png``, the run folders (TensorDict logs, event logs, final state) and
 ``summary.json`` (where the runs ended, the clusters of end points, the drift of the phases).
 
-The default configuration is the working one (muscles pre-stretched to twice their rest length,
-negative Ib feedback into the SAM); ``--printed`` runs the model as printed, in which the mass
-never moves and the CPGs stay uncoupled.
+The default configuration is the exploring one (:meth:`PaperConfig.exploring`, its departures
+from the printed model named in the summary and the figure titles); ``--preset working`` keeps
+every printed value with the readings that make the model move (muscles pre-stretched to twice
+their rest length, negative Ib feedback into the SAM); ``--printed`` runs the model as printed,
+in which the mass never moves and the CPGs stay uncoupled.
 
     python recipes/massspring_landscape.py                     # small default, a few minutes
     python recipes/massspring_landscape.py --grid 20 --revolutions 300   # the paper's Figure 4
@@ -26,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-from neurobody.architectures import PaperConfig
+from neurobody.architectures.paper import PRESETS
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of
 from neurobody.experiments.landscape import (
     LandscapeSettings,
@@ -49,7 +51,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--xi", type=float, default=d.xi, help="std of the random deviation of each grid point (rad)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--dt", type=float, default=None, help="step (s); default: the configuration's (0.01)")
-    p.add_argument("--printed", action="store_true", help="the model as printed (it does not work)")
+    p.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default="exploring",
+        help="the configuration (PaperConfig presets): exploring (default), working, printed",
+    )
+    p.add_argument("--printed", action="store_true", help="the same as --preset printed (it does not work)")
     p.add_argument("--mu", type=str, default=",".join(f"{m:g}" for m in d.mu), help="Figure 3's mu values")
     p.add_argument("--fig3-runs", type=int, default=d.fig3_runs, help="initial conditions per mu value")
     p.add_argument("--fig3-revolutions", type=float, default=d.fig3_revolutions, help="Figure 3 run length in periods")
@@ -93,15 +101,8 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
     new_out_folder(args.out)
-    config = PaperConfig.printed() if args.printed else PaperConfig()
-    study = landscape_study(
-        config,
-        args.out,
-        settings_of(args),
-        stepping_of(args),
-        dt=args.dt,
-        configuration="printed" if args.printed else "working",
-    )
+    name = "printed" if args.printed else args.preset
+    study = landscape_study(PRESETS[name](), args.out, settings_of(args), stepping_of(args), args.dt, name)
     plot_figure4(study, args.out / "fig4_landscape.png")
     plot_figure3(study, args.out / "fig3_poincare_mu.png")
     study.save(args.out / "summary.json")

@@ -35,11 +35,14 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     tiny += ["--fig8-grid", "2", "--fig8-revolutions", "3", "--fig8-learn", "2", "--fig8-steps", "1"]
     summary = explore.main(["--out", str(tmp_path / "ex")] + tiny + STEPPING)
     saved = json.loads((tmp_path / "ex" / "summary.json").read_text())
-    assert set(saved["claims"]) == {"d", "e", "f"}
+    assert set(saved["claims"]) == {"mechanism", "d", "e", "f"}
+    # the default is the exploring configuration, its departures named in the summary
+    assert saved["configuration"] == "exploring" and {"eps_coupling", "g", "damping"} <= set(saved["departures"])
     assert saved["exploration"]["steps"] == round(6 * PERIOD / 0.05)
     pngs = sorted(p.name for p in (tmp_path / "ex").glob("*.png"))
     assert len(pngs) >= 4 and all(_is_png(tmp_path / "ex" / p) for p in pngs)
     assert summary["claims"].keys() == saved["claims"].keys()
+    assert saved["seed"] == 0  # the seed of the initial phases, so the run can be made again
     loaded = ExplorationStudy.load(tmp_path / "ex" / "summary.json")
     assert loaded.to_json() == saved and loaded.claims["d"] == saved["claims"]["d"]
     assert loaded.figure8["grid"] == 2 and loaded.visits is None  # the figures' data is not saved
@@ -51,7 +54,10 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
 def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
     landscape = recipe("massspring_landscape")
     tiny = ["--grid", "2", "--revolutions", "3", "--mu", "0,1", "--fig3-runs", "1", "--fig3-revolutions", "3"]
-    summary = landscape.main(["--out", str(tmp_path / "land"), "--lyapunov-periods", "2"] + tiny + STEPPING)
+    summary = landscape.main(
+        ["--out", str(tmp_path / "land"), "--lyapunov-periods", "2", "--seed", "3"] + tiny + STEPPING
+    )
+    assert summary["seed"] == 3
     lam = summary["figure3"]["lyapunov_per_s"]
     assert set(lam) == {"0", "1"} and all(math.isfinite(v) for vs in lam.values() for v in vs)
     assert _is_png(tmp_path / "land" / "fig3_poincare_mu.png") and _is_png(tmp_path / "land" / "fig4_landscape.png")

@@ -83,6 +83,8 @@ class LandscapePerformance(Block):
                 f"heights must give one value per center ({c.shape[1]}; [K] or [B, K]), got shape"
                 f" {tuple(torch.as_tensor(heights).shape)}"
             )
+        if not (bool(torch.isfinite(c).all()) and bool(torch.isfinite(h).all())):
+            raise ValueError(f"centers and heights must be finite, got {c.tolist()} and {h.tolist()}")
         check_positive(variance=variance, tau_e=tau_e)
         k, d = c.shape[1:]
         self.register_buffer("centers", c)

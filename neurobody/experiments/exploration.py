@@ -55,6 +55,7 @@ from .runs import DEFAULT_STEPPING, Stepping, complete_run
 
 __all__ = [
     "KINDS",
+    "LOCK_PERIODS",
     "PAPER_SCALE",
     "RECORD",
     "WARMUP_PERIODS",
@@ -66,6 +67,7 @@ __all__ = [
     "claim_f",
     "explore",
     "exploration_study",
+    "mechanism_works",
     "figure8",
     "plot_exploration_figures",
     "pooled",
@@ -85,6 +87,10 @@ RECORD = [
 KINDS = ("basic", "learning")
 #: the statistics leave out the start, before the phase monitor's first measurement
 WARMUP_PERIODS = 2.0
+#: a system is locked for good when it entered the stable regime for the last time at least this
+#: many periods (or a tenth of the run, if shorter) before the end and never left again: a visit
+#: still under way at the end is not a lock
+LOCK_PERIODS = 100.0
 
 
 @dataclass(frozen=True)
@@ -138,15 +144,19 @@ class ExplorationStudy(Result):
     """The exploration study's result (``summary.json`` of ``recipes/massspring_explore.py``):
     per system kind and seed, visit counts and durations per region, residence, max E, the
     fraction of time in A, max |w|, whether exploration stopped for good; the pooled statistics of
-    each kind; the claims (d)-(f) with their numbers; wall times and system-steps per second.
+    each kind; whether the mechanism works at all and the claims (d)-(f) with their numbers; wall
+    times and system-steps per second.
 
     Not saved (the figures' data): ``visits`` per system, ``data`` (the analysed records),
-    ``pooled`` (:func:`pooled_kinds`) and ``landscapes`` (Figure 8's)."""
+    ``pooled`` (:func:`pooled_kinds`), ``landscapes`` (Figure 8's) and ``note`` (the
+    configuration's departures from the printed model, for the figure titles)."""
 
     configuration: str
     config: dict[str, Any]
+    departures: dict[str, dict[str, Any]]
     periods: float
     seeds: int
+    seed: int
     every: int
     warmup_periods: float
     initial_phases: list[list[float]]
@@ -161,6 +171,7 @@ class ExplorationStudy(Result):
     data: dict[str, torch.Tensor] | None = unsaved()
     pooled: dict[str, dict] | None = unsaved()
     landscapes: LandscapeSequences | None = unsaved()
+    note: str | None = unsaved()
 
 
 # -- the exploration run ------------------------------------------------------------------------
@@ -249,7 +260,8 @@ def analyse(run: Run, seeds: int) -> tuple[list[dict], list[list[Visit]], dict[s
         res = residence(data["phi"][b], data["mu"][b], data["time"][b])
         t_in, t_out = enters.of(b).time, exits.of(b).time
         last_in = float(t_in.max()) if len(t_in) else None
-        stopped = last_in is not None and (len(t_out) == 0 or float(t_out.max()) < last_in)
+        stable_at_end = last_in is not None and (len(t_out) == 0 or float(t_out.max()) < last_in)
+        stopped = stable_at_end and run.t - last_in >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t)
         summaries.append(
             {
                 "kind": kind,
@@ -271,6 +283,7 @@ def analyse(run: Run, seeds: int) -> tuple[list[dict], list[list[Visit]], dict[s
                 "entries": len(t_in),
                 "exits": len(t_out),
                 "last_entry_s": last_in,
+                "stable_at_end": stable_at_end,
                 "stopped_for_good": stopped,
                 "locked_fraction_of_run": (run.t - last_in) / run.t if stopped else 0.0,
             }
@@ -339,6 +352,29 @@ def claim_d(basic: dict, systems: list[dict]) -> dict:
         "A_longer_than_D": a_over_d,
         "basic_seeds_locked_for_good": locked,
         "supported": order and bc and a_over_d and not locked,
+    }
+
+
+def mechanism_works(basic: dict, systems: list[dict]) -> dict:
+    """Whether the paper's mechanism works at all (issue 8's test): no basic system locked for good,
+    the basic systems' visits reach all four regions, mu rises above 0.95 in every system, and the
+    learning systems spend more time in region A than the basic ones."""
+    counts = {x: basic["json"]["regions"][x]["count"] for x in REGIONS}
+    a_basic = [s["time_in_A_fraction"] for s in systems if s["kind"] == "basic"]
+    a_learning = [s["time_in_A_fraction"] for s in systems if s["kind"] == "learning"]
+    checks = {
+        "no_basic_system_locked": not any(s["stopped_for_good"] for s in systems if s["kind"] == "basic"),
+        "basic_visits_all_four_regions": all(c > 0 for c in counts.values()),
+        "mu_above_0.95_in_every_system": all(s["max_mu"] > 0.95 for s in systems),
+        "learning_more_time_in_A": sum(a_learning) / len(a_learning) > sum(a_basic) / len(a_basic),
+    }
+    return {
+        **checks,
+        "basic_visit_counts": counts,
+        "max_mu": [s["max_mu"] for s in systems],
+        "time_in_A_basic_mean": sum(a_basic) / len(a_basic),
+        "time_in_A_learning_mean": sum(a_learning) / len(a_learning),
+        "supported": all(checks.values()),
     }
 
 
@@ -478,7 +514,7 @@ def exploration_study(
     configuration: str = "working",
 ) -> ExplorationStudy:
     """The exploration of ``config`` (the run saved in ``out / "run"``, every visit in
-    ``out / "visits.csv"``), its statistics, the claims (d) and (e), and with
+    ``out / "visits.csv"``), its statistics, the mechanism's test, the claims (d) and (e), and with
     ``settings.figure8`` Figure 8 and claim (f). ``configuration`` names ``config`` in the result."""
     s, out = settings, Path(out)
     start = time.perf_counter()
@@ -489,8 +525,10 @@ def exploration_study(
     study = ExplorationStudy(
         configuration=configuration,
         config=config.summary(),
+        departures=config.departures(),
         periods=s.periods,
         seeds=s.seeds,
+        seed=s.seed,
         every=s.every,
         warmup_periods=WARMUP_PERIODS,
         initial_phases=random_phases(s.seeds, s.seed).tolist(),
@@ -498,10 +536,15 @@ def exploration_study(
         systems=systems,
         kinds={k: v["json"] for k, v in kinds.items()},
         figure6_system=s.epoch_system if s.epoch_system is not None else int(np.argmax([len(v) for v in visits])),
-        claims={"d": claim_d(kinds["basic"], systems), "e": claim_e(kinds["basic"], kinds["learning"], systems)},
+        claims={
+            "mechanism": mechanism_works(kinds["basic"], systems),
+            "d": claim_d(kinds["basic"], systems),
+            "e": claim_e(kinds["basic"], kinds["learning"], systems),
+        },
         visits=visits,
         data=data,
         pooled=kinds,
+        note=config.departure_note(),
     )
     if s.figure8:
         study.landscapes, study.figure8 = figure8(config, s, stepping)
@@ -535,7 +578,7 @@ def _plot_epochs(study: ExplorationStudy, path: Path) -> None:
         data["z"][b][sel].numpy(),
         data["phi"][b][sel].numpy(),
         path,
-        title=f"Figure 6: epochs of chaotic search, {kind} system, seed {seed}",
+        title=f"Figure 6: epochs of chaotic search, {kind} system, seed {seed}\n{study.note or ''}",
     )
 
 
@@ -546,7 +589,7 @@ def _plot_maps(study: ExplorationStudy, kind: str, out: Path) -> None:
     pts, vals = stable_points(data["phi"][rows], data["mu"][rows], data["E"][rows])
     pts, vals = _thin(pts.numpy(), vals.numpy())
     vs = [v for per in study.visits[rows] for v in per]
-    tag = f"{kind} system, {seeds} seed(s) x {study.periods:g} periods"
+    tag = f"{kind} system, {seeds} seed(s) x {study.periods:g} periods\n{study.note or ''}"
     plot_visits_map(pts, out / f"fig7_{kind}_points.png", colour_by="region", title=f"Figure 7: stable points, {tag}")
     plot_visits_map(
         pts, out / f"fig9_{kind}_points.png", values=vals, title=f"Figure 9: stable points by performance, {tag}"
@@ -580,7 +623,7 @@ def plot_exploration_figures(study: ExplorationStudy, out: Path) -> None:
     _plot_epochs(study, out / "fig6_epochs.png")
     for kind in KINDS:
         _plot_maps(study, kind, out)
-    tag = f"{study.seeds} seed(s) x {study.periods:g} periods per kind"
+    tag = f"{study.seeds} seed(s) x {study.periods:g} periods per kind\n{study.note or ''}"
     basic, learning = study.pooled["basic"], study.pooled["learning"]
     plot_region_bars(basic["stats"], learning["stats"], out / "fig7_region_bars.png", title=tag)
     plot_performance_histograms(

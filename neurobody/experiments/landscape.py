@@ -140,14 +140,18 @@ class MuSweep(Result):
 
 @dataclass
 class LandscapeStudy(Result):
-    """The landscape study's result (``summary.json`` of ``recipes/massspring_landscape.py``)."""
+    """The landscape study's result (``summary.json`` of ``recipes/massspring_landscape.py``);
+    ``note`` (not saved) the configuration's departures from the printed model, for the titles."""
 
     configuration: str
     config: dict[str, Any]
+    departures: dict[str, dict[str, Any]]
     dt: float
+    seed: int
     figure4: GridLandscape
     figure3: MuSweep
     paper: dict[str, Any]
+    note: str | None = unsaved()
 
 
 def mass_radius(run: Run, periods: float = 10.0) -> Tensor:
@@ -254,10 +258,13 @@ def landscape_study(
     return LandscapeStudy(
         configuration=configuration,
         config=config.summary(),
+        departures=config.departures(),
         dt=dt,
+        seed=settings.seed,
         figure4=figure4(config, dt, settings, stepping, Path(out) / "fig4_run"),
         figure3=figure3(config, dt, settings, stepping, Path(out) / "fig3_run"),
         paper=PAPER_FEATURES,
+        note=config.departure_note(),
     )
 
 
@@ -283,7 +290,10 @@ def _in_memory(data, what: str):
 def plot_figure4(study: LandscapeStudy, path: Path) -> None:
     """Figure 4 of a :func:`landscape_study`."""
     f4 = study.figure4
-    title = f"{study.configuration} model, {f4.grid}x{f4.grid} grid, {f4.revolutions:g} revolutions, dt={study.dt:g}"
+    title = (
+        f"{study.configuration} configuration ({study.note or ''}),\n"
+        f"{f4.grid}x{f4.grid} grid, {f4.revolutions:g} revolutions, dt={study.dt:g}"
+    )
     plot_grid_landscape(_in_memory(f4.landscape, "figure4.landscape"), path, title)
 
 
@@ -295,7 +305,8 @@ def plot_figure3(study: LandscapeStudy, path: Path) -> None:
         mu,
         points,
         path,
-        title=f"Poincaré points after {f3.revolutions / 2:g} periods, {f3.runs_per_mu} runs per μ;"
+        title=f"{study.note or ''}\n"
+        f"Poincaré points after {f3.revolutions / 2:g} periods, {f3.runs_per_mu} runs per μ;"
         f" Lyapunov exponents over the next {f3.lyapunov_periods:g} periods",
         lyapunov=_in_memory(f3.lyapunov, "figure3.lyapunov"),
     )

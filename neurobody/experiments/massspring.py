@@ -19,9 +19,11 @@ def massspring_circuit(
     """The paper's architecture on an N-muscle mass-spring (Figure 1).
 
     The anchors sit at ``config.prestretch`` rest lengths from the centre (2 by default, 1 in
-    :meth:`PaperConfig.printed`); ``body_kwargs`` go to :class:`bodies.massspring.MassSpring`.
+    :meth:`PaperConfig.printed`) and the muscles' damping is ``config.damping``; ``body_kwargs`` go
+    to :class:`bodies.massspring.MassSpring`.
     """
     config = config or PaperConfig()
     rest = body_kwargs.pop("rest_length", 1.0)
+    body_kwargs.setdefault("damping", config.damping)
     body = MassSpring(n_muscles, rest_length=rest, anchor_distance=config.prestretch * rest, **body_kwargs)
     return paper_circuit(body, config, initial_phase=initial_phase)
