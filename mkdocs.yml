@@ -43,6 +43,7 @@ nav:
   - Reproduction:
       - Claim by claim: reproduction.md
       - Where the paper is under-specified: paper_gaps.md
+  - Faults and bad inputs: errors.md
   - API reference:
       - Core: api/core.md
       - Blocks: api/blocks.md
