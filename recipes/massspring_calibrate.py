@@ -7,7 +7,10 @@ departure) to what the paper publishes about the basic system
 (:mod:`neurobody.analysis.paper_fit`): Figure 4's attractors and unstable in-phase point,
 Figure 5's least stable region A, Figure 3's waves stable at mu = 0.9, weakly chaotic near 0.96
 and chaotic at 1. Every generation is one compiled batch: each candidate's grid, in-phase run
-and fixed-mu runs, with its parameters per batch element.
+and fixed-mu runs, with its parameters per batch element. With Ray installed (the ray extra) the
+generation's candidates are split into Ray tasks, one batch each (``--workers``, ``--ray-cpus``,
+``--ray-address``; :func:`neurobody.experiments.parallel.split_evaluate`), which gives each
+candidate the terms it gets in one batch.
 
 Writes ``calibration.json`` (the parameters found, each objective term, the departures, the
 history and each term's sensitivity to each parameter) and ``calibration_history.png`` to
@@ -34,6 +37,7 @@ from neurobody.analysis.paper_fit import DEFAULT_WEIGHTS, paper_objective  # noq
 from neurobody.architectures import PaperConfig  # noqa: E402
 from neurobody.calibration import FreeParameter, calibrate  # noqa: E402
 from neurobody.experiments.massspring import massspring_circuit  # noqa: E402
+from neurobody.experiments.parallel import BACKENDS, Workers, ray_session, split_evaluate  # noqa: E402
 
 #: What may be fitted: bounds, the printed value (None: the paper prints none that works) and the start.
 SPACE = {
@@ -62,6 +66,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eager", action="store_true", help="do not compile (slow)")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument(
+        "--workers",
+        choices=BACKENDS,
+        default="auto",
+        help="auto: each generation's candidates split into Ray tasks when Ray is installed, else one batch",
+    )
+    p.add_argument("--ray-address", help="a running Ray cluster's address (default: a local Ray on this machine)")
+    p.add_argument("--ray-cpus", type=int, help="CPUs of the local Ray (default: all); also the tasks per generation")
     return p.parse_args(argv)
 
 
@@ -92,18 +104,22 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"generation {g + 1}/{args.generations}: best objective {best:.4f} ({time.perf_counter() - start:.0f} s)")
 
     params = [SPACE[n] for n in names]
-    result = calibrate(
-        evaluate,
-        params,
-        DEFAULT_WEIGHTS,
-        generations=args.generations,
-        population=args.population,
-        sigma=args.sigma,
-        seed=args.seed,
-        progress=progress,
-    )
-    # the working configuration's terms, for comparison (one more batch)
-    start_terms = {k: float(v[0]) for k, v in evaluate(torch.tensor([[p.initial for p in params]])).items()}
+    workers = Workers(args.workers, args.ray_address, args.ray_cpus, args.threads)
+    if workers.uses_ray:
+        evaluate = split_evaluate(evaluate, workers)
+    with ray_session(workers):
+        result = calibrate(
+            evaluate,
+            params,
+            DEFAULT_WEIGHTS,
+            generations=args.generations,
+            population=args.population,
+            sigma=args.sigma,
+            seed=args.seed,
+            progress=progress,
+        )
+        # the working configuration's terms, for comparison (one more batch)
+        start_terms = {k: float(v[0]) for k, v in evaluate(torch.tensor([[p.initial for p in params]])).items()}
     result.save(args.out / "calibration.json")
     summary = {
         "parameters": result.parameters,

@@ -1,11 +1,13 @@
 """Batches as Ray tasks (neurobody.experiments.parallel): a tiny sweep on a local Ray gives what the
-same sweep gives in one process, and a resumed one reuses the complete runs whichever ran them."""
+same sweep gives in one process, a resumed one reuses the complete runs whichever ran them, and a
+calibration's candidates split into tasks get the terms of one batch."""
 
 from __future__ import annotations
 
 import pytest
+import torch
 
-from neurobody.experiments.parallel import Workers, map_batches, ray_available
+from neurobody.experiments.parallel import Workers, map_batches, ray_available, split_evaluate
 from neurobody.experiments.runs import Stepping
 from neurobody.experiments.sweep import SweepSettings, sweep
 
@@ -30,12 +32,20 @@ def _pow(x: int, p: int) -> int:
     return x**p
 
 
+def _terms(values: torch.Tensor) -> dict[str, torch.Tensor]:
+    """A stand-in for a batched objective: each candidate's terms from its own row alone."""
+    return {"sum": values.sum(-1), "first": values[:, 0] ** 2}
+
+
 def test_local_batches_run_in_order_and_bad_workers_are_refused():
     assert map_batches(_pow, [(2, 3), (3, 2)], Workers("local")) == [8, 9]
     with pytest.raises(ValueError, match="backend must be one of"):
         Workers("threads")
     with pytest.raises(ValueError, match="num_cpus and threads"):
         Workers("local", num_cpus=0)
+    values = torch.arange(10.0).reshape(5, 2)
+    split = split_evaluate(_terms, Workers("local"), parts=3)(values)
+    assert {k: v.tolist() for k, v in split.items()} == {k: v.tolist() for k, v in _terms(values).items()}
 
 
 @pytest.mark.slow
@@ -63,3 +73,8 @@ def _compare(tmp_path, ray_workers: Workers) -> None:
     again = sweep(TINY, tmp_path / "local", EAGER, resume=True, workers=ray_workers)
     assert [b.get("reused") is not None for b in again.batches if b["stage"] == "explore"] == [True, True]
     assert again.to_json()["configurations"] == local.to_json()["configurations"]
+    # a calibration's candidates split into Ray tasks get the terms of one batch
+    values = torch.rand(7, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    on_tasks = split_evaluate(_terms, ray_workers, parts=2)(values)
+    for k, v in _terms(values).items():
+        torch.testing.assert_close(on_tasks[k], v, rtol=0, atol=0)

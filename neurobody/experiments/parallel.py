@@ -10,14 +10,16 @@ from __future__ import annotations
 
 import importlib.util
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
 import torch
+from torch import Tensor
 
-__all__ = ["BACKENDS", "Workers", "map_batches", "ray_available"]
+__all__ = ["BACKENDS", "Workers", "map_batches", "ray_available", "ray_session", "split_evaluate"]
 
 T = TypeVar("T")
 #: ``"auto"``: Ray when installed, else this process; ``"ray"``: Ray (an error if missing);
@@ -72,12 +74,14 @@ def _in_task(fn: Callable[..., T], threads: int, args: tuple) -> T:
     return fn(*args)
 
 
-def map_batches(fn: Callable[..., T], calls: Sequence[tuple], workers: Workers = Workers()) -> list[T]:
-    """``fn(*args)`` for each ``args`` in ``calls``, in order: as Ray tasks (one CPU each) when
-    ``workers`` uses Ray, else in this process. ``fn`` and its arguments must pickle (a
-    module-level function, plain data). A local Ray started here is shut down after."""
-    if not workers.uses_ray or not calls:
-        return [fn(*args) for args in calls]
+@contextmanager
+def ray_session(workers: Workers) -> Iterator[None]:
+    """Ray initialised for ``workers`` inside the block (a local Ray, or the cluster at
+    ``workers.address``) and shut down after, unless one was running already or ``workers`` does
+    not use Ray; :func:`map_batches` calls inside it share it."""
+    if not workers.uses_ray:
+        yield
+        return
     import ray
 
     started = not ray.is_initialized()
@@ -87,8 +91,44 @@ def map_batches(fn: Callable[..., T], calls: Sequence[tuple], workers: Workers =
         else:
             ray.init(address=workers.address)
     try:
-        task = ray.remote(num_cpus=1)(_in_task)
-        return ray.get([task.remote(fn, workers.threads, tuple(args)) for args in calls])
+        yield
     finally:
         if started:
             ray.shutdown()
+
+
+def map_batches(fn: Callable[..., T], calls: Sequence[tuple], workers: Workers = Workers()) -> list[T]:
+    """``fn(*args)`` for each ``args`` in ``calls``, in order: as Ray tasks (one CPU each) when
+    ``workers`` uses Ray, else in this process. ``fn`` and its arguments must pickle (a
+    module-level function, plain data, or a closure of them). Inside a :func:`ray_session` the
+    calls share its Ray; else a Ray started here is shut down after."""
+    if not workers.uses_ray or not calls:
+        return [fn(*args) for args in calls]
+    import ray
+
+    with ray_session(workers):
+        task = ray.remote(num_cpus=1)(_in_task)
+        return ray.get([task.remote(fn, workers.threads, tuple(args)) for args in calls])
+
+
+def _evaluate_part(evaluate: Callable[[Tensor], Mapping[str, Tensor]], values: Tensor) -> dict[str, Tensor]:
+    return dict(evaluate(values))
+
+
+def split_evaluate(
+    evaluate: Callable[[Tensor], Mapping[str, Tensor]], workers: Workers, parts: int | None = None
+) -> Callable[[Tensor], dict[str, Tensor]]:
+    """A batched evaluation of candidates (``evaluate(values [P, n]) -> {term: [P]}``, as
+    :func:`neurobody.calibration.calibrate` takes) whose candidates are split into ``parts``
+    batches (default: ``workers.num_cpus``, else 2), each a task of ``workers``, the terms joined
+    in the candidates' order. The candidates of a batch are independent systems, so each gets the
+    terms it would get in one batch."""
+    if parts is not None and parts < 1:
+        raise ValueError(f"parts must be >= 1, got {parts}")
+
+    def run(values: Tensor) -> dict[str, Tensor]:
+        n = min(len(values), parts or workers.num_cpus or 2)
+        pieces = map_batches(_evaluate_part, [(evaluate, v) for v in values.tensor_split(n)], workers)
+        return {k: torch.cat([piece[k] for piece in pieces]) for k in pieces[0]}
+
+    return run
