@@ -77,7 +77,7 @@ def heaviside(x: Tensor) -> Tensor:
     return (x > 0).to(x.dtype)
 
 
-def as_parameter(value: float | Tensor, name: str, units: int | None = None, allow_inf: bool = False) -> Tensor:
+def as_parameter(value: float | Tensor, name: str, units: int | None = None) -> Tensor:
     """Turn a parameter into a tensor that broadcasts against ``[B, units]``.
 
     A float gives a 0-d tensor; a tensor of shape ``[B]`` becomes ``[B, 1]`` (one value per
@@ -86,12 +86,11 @@ def as_parameter(value: float | Tensor, name: str, units: int | None = None, all
     shared by the batch. The batch size is checked against the state when a circuit starts.
 
     Raises:
-        ValueError: the value is not a real number or tensor, holds NaN or (unless ``allow_inf``,
-            for a parameter whose infinity means "none", such as a bound) an infinity, or has
+        ValueError: the value is not a real number or tensor, holds NaN or an infinity, or has
             another shape.
     """
     t = _float64(value, f"parameter {name!r}")
-    if bool(torch.isnan(t).any()) or (not allow_inf and not bool(torch.isfinite(t).all())):
+    if not bool(torch.isfinite(t).all()):
         raise ValueError(f"parameter {name!r} must be finite, got {_show(t)}")
     if t.dim() == 0:
         return t

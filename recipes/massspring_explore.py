@@ -49,7 +49,7 @@ from pathlib import Path
 import torch
 
 from neurobody.architectures import PaperConfig
-from neurobody.architectures.paper import PRESETS
+from neurobody.architectures.paper import PRESETS, with_settings
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of
 from neurobody.experiments.exploration import (
     PAPER_SCALE,
@@ -73,7 +73,6 @@ READINGS = (
     "learning_target",
     "prestretch",
     "variance",
-    "weight_bound",
     "weight_decay",
 )
 
@@ -104,13 +103,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         " printed (the model as printed; it does not work)",
     )
     g.add_argument("--printed", action="store_true", help="the same as --preset printed")
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=JSON",
+        help="set any PaperConfig field, e.g. --set g=0.1 --set 'centers=[[-1.4,-1.3],[-1.9,1.5],[1.5,-1.9],[1.8,1.8]]'"
+        " (repeatable; applied after the preset and before the options below)",
+    )
     g.add_argument("--ib-sign", type=float, help="sign of S^Ib in eq (4) (working: -1, printed: +1)")
     g.add_argument("--ed-rule", choices=("text", "printed"), help="the reading of eq (10)")
     g.add_argument("--amplitude", choices=("rms", "abs"), help="the reading of eq (6)")
     g.add_argument("--phase-definition", choices=("angle", "timing"), help="the phase read-out")
     g.add_argument("--phase-offset", type=float, help="the angle read-out's offset (rad; default pi)")
     g.add_argument("--learning-target", choices=("alpha", "drive"), help="eq (11)'s target")
-    g.add_argument("--weight-bound", type=float, help="bound on each reflex weight row's norm (inf: eq 11 as printed)")
+    g.add_argument(
+        "--weight-bound",
+        help="bound on each reflex weight row's norm (none: eq 11 as printed; exploring preset: 4)",
+    )
     g.add_argument("--weight-decay", type=float, help="pull of the reflex weights towards the homosynaptic ones (1/s)")
     g.add_argument("--prestretch", type=float, help="anchor distance in rest lengths (working: 2, printed: 1)")
     g.add_argument(
@@ -156,8 +166,10 @@ def settings_of(args: argparse.Namespace) -> ExplorationSettings:
 
 def make_config(args: argparse.Namespace) -> PaperConfig:
     """The chosen preset (``--preset``, or ``--printed``) with the readings given on the command line."""
-    config = PRESETS["printed" if args.printed else args.preset]()
+    config = with_settings(PRESETS["printed" if args.printed else args.preset](), args.set)
     changes = {k: getattr(args, k) for k in READINGS if getattr(args, k) is not None}
+    if args.weight_bound is not None:
+        changes["weight_bound"] = None if args.weight_bound.lower() in ("none", "inf") else float(args.weight_bound)
     if args.dt is not None:
         changes["dt"] = args.dt
     return config.with_(**changes)

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-from neurobody.architectures.paper import PRESETS
+from neurobody.architectures.paper import PRESETS, with_settings
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of
 from neurobody.experiments.landscape import (
     LandscapeSettings,
@@ -58,6 +58,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="the configuration (PaperConfig presets): exploring (default), working, printed",
     )
     p.add_argument("--printed", action="store_true", help="the same as --preset printed (it does not work)")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=JSON", help="set any PaperConfig field (repeatable)"
+    )
     p.add_argument("--mu", type=str, default=",".join(f"{m:g}" for m in d.mu), help="Figure 3's mu values")
     p.add_argument("--fig3-runs", type=int, default=d.fig3_runs, help="initial conditions per mu value")
     p.add_argument("--fig3-revolutions", type=float, default=d.fig3_revolutions, help="Figure 3 run length in periods")
@@ -102,7 +105,8 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(args.threads)
     new_out_folder(args.out)
     name = "printed" if args.printed else args.preset
-    study = landscape_study(PRESETS[name](), args.out, settings_of(args), stepping_of(args), args.dt, name)
+    config = with_settings(PRESETS[name](), args.set)
+    study = landscape_study(config, args.out, settings_of(args), stepping_of(args), args.dt, name)
     plot_figure4(study, args.out / "fig4_landscape.png")
     plot_figure3(study, args.out / "fig3_poincare_mu.png")
     study.save(args.out / "summary.json")

@@ -14,8 +14,10 @@ The paper is under-specified or fails as printed in places; every reading is a f
 
 from __future__ import annotations
 
+import json
+import textwrap
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 
 import torch
 from torch import Tensor
@@ -38,7 +40,15 @@ from ..blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS
 from ..body import NativeBody
 from ..circuit import Circuit
 
-__all__ = ["PaperConfig", "paper_circuit", "paper_wires", "EXPLORING_WAVES", "EXPLORING_CENTERS", "PRESETS"]
+__all__ = [
+    "PaperConfig",
+    "paper_circuit",
+    "paper_wires",
+    "EXPLORING_WAVES",
+    "EXPLORING_CENTERS",
+    "PRESETS",
+    "with_settings",
+]
 
 #: The two stable rotating waves of the mass-spring under :meth:`PaperConfig.exploring`'s body and
 #: coupling (:func:`neurobody.analysis.lock.find_waves`: a 4 x 4 grid at mu = 0, 80 periods).
@@ -100,7 +110,7 @@ class PaperConfig:
     #: bounded learning (additions; eq 11 as printed is unbounded): the pull towards the
     #: homosynaptic weights (1/s) and the bound on each weight row's norm, while learning is on
     weight_decay: float | Tensor = 0.0
-    weight_bound: float | Tensor = math.inf
+    weight_bound: float | Tensor | None = None
     phase_definition: str = "angle"
     phase_offset: float | Tensor = math.pi
     performance: str = "landscape"
@@ -176,15 +186,16 @@ class PaperConfig:
         skip = {"learning", "fixed_mu", "hold_pattern"}
         return {k: {"printed": printed[k], "used": v} for k, v in mine.items() if k not in skip and v != printed[k]}
 
-    def departure_note(self) -> str:
-        """:meth:`departures` in one line for figure titles: each field and the value used (the
-        map as "map moved")."""
+    def departure_note(self, width: int | None = 100) -> str:
+        """:meth:`departures` for figure titles: each field and the value used (the map as "map
+        moved"), wrapped to lines of at most ``width`` characters (``None``: one line)."""
 
         def short(v) -> str:
             return f"{v:g}" if isinstance(v, float) else str(v)
 
         parts = ["map moved" if k == "centers" else f"{k} {short(d['used'])}" for k, d in self.departures().items()]
-        return "departures from the printed model: " + ", ".join(parts) if parts else "the model as printed"
+        note = "departures from the printed model: " + ", ".join(parts) if parts else "the model as printed"
+        return note if width is None else textwrap.fill(note, width)
 
     def summary(self) -> dict:
         """JSON-able fields (tensors as lists) for run metadata."""
@@ -302,3 +313,30 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
 #: The named configurations: ``exploring`` (the mass-spring recipes' default), ``working`` (the
 #: printed values with the readings that make the model move) and ``printed``.
 PRESETS = {"exploring": PaperConfig.exploring, "working": PaperConfig.working, "printed": PaperConfig.printed}
+
+
+def with_settings(config: PaperConfig, settings: list[str]) -> PaperConfig:
+    """``config`` with ``FIELD=JSON`` settings applied (the recipes' ``--set``), e.g. ``g=0.1`` or
+    ``centers=[[-1.4,-1.3],[-1.9,1.5],[1.5,-1.9],[1.8,1.8]]`` (lists become tuples).
+
+    Raises:
+        ValueError: a setting without ``=``, an unknown field or a value that is not JSON.
+    """
+    known = {f.name for f in fields(PaperConfig)}
+    changes = {}
+    for item in settings:
+        name, sep, text = item.partition("=")
+        if not sep:
+            raise ValueError(f"a setting must read FIELD=JSON, got {item!r}")
+        if name not in known:
+            raise ValueError(f"PaperConfig has no field {name!r}; fields: {', '.join(sorted(known))}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"the value of {name} is not JSON: {text!r} ({err})") from None
+
+        def tuples(v):
+            return tuple(tuples(x) for x in v) if isinstance(v, list) else v
+
+        changes[name] = tuples(value)
+    return config.with_(**changes)
