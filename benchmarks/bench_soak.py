@@ -28,8 +28,8 @@ from pathlib import Path
 
 import torch
 
-from bodies.massspring import massspring_circuit
 from neurobody.architectures import PaperConfig
+from neurobody.experiments.massspring import massspring_circuit
 from neurobody.simulator import Simulator
 
 #: the explore recipe's recorded keys

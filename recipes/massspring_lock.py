@@ -19,9 +19,9 @@ from pathlib import Path
 
 import torch
 
-from bodies.massspring import massspring_circuit
 from neurobody.analysis.lock import lock_analysis
 from neurobody.architectures.paper import PRESETS
+from neurobody.experiments.massspring import massspring_circuit
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -27,12 +27,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
-from massspring_landscape import add_stepping_arguments, new_out_folder, stepping  # noqa: E402
 
-from bodies.massspring import massspring_circuit  # noqa: E402
 from neurobody.analysis import phase_wander, random_phases  # noqa: E402
 from neurobody.architectures.paper import PRESETS, with_settings  # noqa: E402
 from neurobody.blocks.constants import PERIOD  # noqa: E402
+from neurobody.experiments.cli import add_stepping_arguments, stepping_of  # noqa: E402
+from neurobody.experiments.massspring import massspring_circuit  # noqa: E402
+from neurobody.experiments.runs import new_out_folder  # noqa: E402
 from neurobody.simulator import Simulator  # noqa: E402
 
 
@@ -72,7 +73,7 @@ def main(argv: list[str] | None = None) -> dict:
     per_batch = {n: torch.tensor([r[n] for r in rows], dtype=torch.float64) for n in names}
     config = with_settings(PRESETS[args.preset](), args.set).with_(learning=0.0, **per_batch)
     circuit = massspring_circuit(config, initial_phase=random_phases(len(rows), args.seed))
-    sim = Simulator(circuit, config.dt, every=10**9, **stepping(args))
+    sim = Simulator(circuit, config.dt, every=10**9, **stepping_of(args).options())
     duration = args.revolutions * PERIOD
     start = time.perf_counter()
     run = sim.run(circuit.initial_state(len(rows)), duration)

@@ -104,9 +104,9 @@ def digest(run: Run) -> str:
 
 def paper_run(out: Path, seed: int, steps: int = 200) -> Run:
     """The paper's circuit (2 basic and 2 learning systems from seeded random phases)."""
-    from bodies.massspring import massspring_circuit
     from neurobody.analysis.phase_space import random_phases
     from neurobody.architectures import PaperConfig
+    from neurobody.experiments.massspring import massspring_circuit
 
     learning = torch.tensor([0.0, 0.0, 1.0, 1.0], dtype=torch.float64)
     circuit = massspring_circuit(PaperConfig(learning=learning), initial_phase=random_phases(4, seed))

@@ -5,9 +5,9 @@ import math
 import pytest
 import torch
 
-from bodies.massspring import massspring_circuit
 from neurobody.analysis.paper_fit import DEFAULT_WEIGHTS, PAPER_ATTRACTORS, paper_objective, paper_terms
 from neurobody.architectures import PaperConfig
+from neurobody.experiments.massspring import massspring_circuit
 from neurobody.recording import EventLog
 
 

@@ -11,6 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from neurobody.blocks.constants import PERIOD
+from neurobody.experiments import ExplorationStudy, LandscapeStudy
+from neurobody.experiments.metrics import read_csv_series
+
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 STEPPING = ["--dt", "0.05", "--eager", "--no-progress"]
 
@@ -34,11 +38,17 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     assert set(saved["claims"]) == {"mechanism", "d", "e", "f"}
     # the default is the exploring configuration, its departures named in the summary
     assert saved["configuration"] == "exploring" and {"eps_coupling", "g", "damping"} <= set(saved["departures"])
-    assert saved["exploration"]["steps"] == round(6 * explore.PERIOD / 0.05)
+    assert saved["exploration"]["steps"] == round(6 * PERIOD / 0.05)
     pngs = sorted(p.name for p in (tmp_path / "ex").glob("*.png"))
     assert len(pngs) >= 4 and all(_is_png(tmp_path / "ex" / p) for p in pngs)
     assert summary["claims"].keys() == saved["claims"].keys()
     assert saved["seed"] == 0  # the seed of the initial phases, so the run can be made again
+    loaded = ExplorationStudy.load(tmp_path / "ex" / "summary.json")
+    assert loaded.to_json() == saved and loaded.claims["d"] == saved["claims"]["d"]
+    assert loaded.figure8["grid"] == 2 and loaded.visits is None  # the figures' data is not saved
+    # the scalar series went to the CSV logger too, unthinned at this size
+    steps, values = read_csv_series(tmp_path / "ex" / "logs" / "exploration", "E/basic_0")
+    assert steps == sorted(steps) and max(values) == pytest.approx(saved["systems"][0]["max_E"], rel=1e-12)
 
 
 def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
@@ -51,3 +61,7 @@ def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_pat
     lam = summary["figure3"]["lyapunov_per_s"]
     assert set(lam) == {"0", "1"} and all(math.isfinite(v) for vs in lam.values() for v in vs)
     assert _is_png(tmp_path / "land" / "fig3_poincare_mu.png") and _is_png(tmp_path / "land" / "fig4_landscape.png")
+    loaded = LandscapeStudy.load(tmp_path / "land" / "summary.json")
+    assert loaded.to_json() == json.loads((tmp_path / "land" / "summary.json").read_text())
+    assert loaded.figure4.grid == 2 and loaded.figure4.converged_runs == summary["figure4"]["converged_runs"]
+    assert loaded.figure3.lyapunov_per_s == lam

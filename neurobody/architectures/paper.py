@@ -15,8 +15,8 @@ The paper is under-specified or fails as printed in places; every reading is a f
 from __future__ import annotations
 
 import json
-import textwrap
 import math
+import textwrap
 from dataclasses import asdict, dataclass, fields, replace
 
 import torch
