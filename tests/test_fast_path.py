@@ -10,10 +10,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from bodies.massspring import MassSpring, massspring_circuit
+from bodies.massspring import MassSpring
 from neurobody import Block, Circuit, Event, Port
 from neurobody.architectures import PaperConfig, paper_circuit, paper_wires
 from neurobody.block import register_parameters
+from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused import FusedStepper, FusionError, compiler
 from neurobody.simulator import Simulator
 from tests.helpers import Oscillator
