@@ -38,27 +38,37 @@ def test_decay_pulls_towards_homosynaptic_weights():
     torch.testing.assert_close(decayed - plain, -0.2 * eta * (state["w"] - homosynaptic_weights(3)), rtol=1e-12, atol=0)
 
 
-def test_norm_bound_fades_outward_growth_and_pulls_rows_back():
+def test_norm_bound_fades_the_change_and_pulls_rows_back():
     state, inputs = state_and_inputs()
     plain = ReflexPlasticity(3).derivative(state, inputs)["w"]
     w = state["w"]
     norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True)
     bound = float(norm.median())  # some rows inside the bound, some beyond
     bounded = ReflexPlasticity(3, max_norm=bound, tau_eta=8.0).derivative(state, inputs)["w"]
-    unit = w / norm
-    radial = (plain * unit).sum(-1, keepdim=True)
     eta = state["eta"].unsqueeze(-1)
-    expected = plain - radial.clamp(min=0) * (norm / bound).clamp(max=1) * unit
-    expected = expected - eta * (norm - bound).clamp(min=0) * unit / 8.0
+    expected = plain * (1 - norm / bound).clamp(min=0) - eta * (norm - bound).clamp(min=0) * w / (norm * 8.0)
     torch.testing.assert_close(bounded, expected, rtol=1e-12, atol=1e-12)
-    # at or beyond the bound no row grows outwards
-    new_radial = (bounded * unit).sum(-1, keepdim=True)
-    assert bool((new_radial[norm >= bound] <= 1e-12).all())
-    # the tangential part of the change is untouched
-    torch.testing.assert_close(bounded - (bounded * unit).sum(-1, keepdim=True) * unit, plain - radial * unit)
+    # at or beyond the bound a row only moves back towards it
+    beyond = (norm >= bound).squeeze(-1)
+    radial = (bounded * w).sum(-1)
+    assert bool((radial[beyond] <= 0).all())
+    torch.testing.assert_close(bounded[~beyond], (plain * (1 - norm / bound))[~beyond])
     # nothing moves while learning is off (gain 0)
     off = ReflexPlasticity(3, max_norm=bound, decay=1.0, gain=0.0).derivative(state, inputs)["w"]
     assert bool((off == 0).all())
+
+
+def test_norm_bound_holds_while_learning_pushes_outwards():
+    """A learning signal that would drive the weights far past the bound (a target the afferents
+    can only match with large weights) leaves every row within it, integrated by forward Euler."""
+    state, inputs = state_and_inputs()
+    inputs = {**inputs, "target": 30 * inputs["target"]}
+    block = ReflexPlasticity(3, max_norm=4.0)
+    w = homosynaptic_weights(3).expand(2, -1, -1).clone()
+    for _ in range(2000):
+        dw = block.derivative({**state, "w": w}, inputs)["w"]
+        w = w + 0.01 * dw
+    assert float(torch.linalg.vector_norm(w, dim=-1).max()) <= 4.0 + 1e-9
 
 
 def test_bounds_reject_bad_values():

@@ -13,10 +13,9 @@ signal (e.g. the CPG drive) into ``target``. ``gain`` (an addition, 1 in the pap
 
 Bounded learning (additions; eq 11 as printed lets the weights grow without bound): while
 learning is on, ``decay`` pulls the weights back towards the homosynaptic ones,
-``- decay eta (w - w0)``; ``max_norm`` bounds each neuron's weight row: the outward (radial)
-part of the row's change is scaled by ``1 - |w_i| / max_norm`` (nothing is left of it at the
-bound; inward and tangential changes stay), and a row beyond the bound is pulled back,
-``- eta (|w_i| - max_norm)^+ w_i / (|w_i| tau_eta)``. Both are off by default (eq 11 as
+``- decay eta (w - w0)``; ``max_norm`` bounds each neuron's weight row: the row's change is
+scaled by ``(1 - |w_i| / max_norm)^+`` (nothing is left of it at the bound), and a row beyond
+the bound is pulled back, ``- eta (|w_i| - max_norm)^+ w_i / (|w_i| tau_eta)``. Both are off by default (eq 11 as
 printed).
 """
 
@@ -108,13 +107,13 @@ class ReflexPlasticity(Block):
         }
 
     def _bound(self, w: Tensor, dw: Tensor, learning: Tensor) -> Tensor:
-        """The norm bound: a row's outward growth fades to nothing at the bound, and a row beyond
-        it (a step's overshoot) is pulled back within ``tau_eta``."""
-        norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True).clamp(min=1e-12)
+        """The norm bound: a row's whole change fades to nothing as its norm reaches the bound
+        (so no step, however large its tangential part, carries it far past), and a row beyond
+        the bound (a step's overshoot) is pulled back within ``tau_eta``."""
+        norm = torch.linalg.vector_norm(w, dim=-1, keepdim=True)
         bound = self.max_norm.unsqueeze(-1)
-        radial = (dw * w).sum(dim=-1, keepdim=True) / norm
-        dw = dw - radial.clamp(min=0) * (norm / bound).clamp(max=1.0) * w / norm
-        return dw - learning * (norm - bound).clamp(min=0) * w / (norm * self.tau_eta.unsqueeze(-1))
+        dw = dw * (1.0 - norm / bound).clamp(min=0.0)
+        return dw - learning * (norm - bound).clamp(min=0) * w / (norm.clamp(min=1e-12) * self.tau_eta.unsqueeze(-1))
 
     def state_output(self, state: TensorMap) -> dict[str, Tensor]:
         return {"weights": state["w"]}
