@@ -95,6 +95,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     g.add_argument("--bins", type=int, default=d.bins, help="torus cells per axis for the cells visited")
     g.add_argument("--every", type=int, default=d.every, help="sample the mass position every this many steps")
+    k = p.add_argument_group("the lock analysis (neurobody.analysis.lock)")
+    k.add_argument("--lock", action="store_true", help="also run the lock analysis of each configuration")
+    k.add_argument("--lock-runs", type=int, default=d.lock_runs, help="runs per wave and mu")
+    k.add_argument("--lock-revolutions", type=float, default=d.lock_revolutions, help="length of each held run")
     e = p.add_argument_group("3: the exploration (massspring_explore; one run per batch)")
     e.add_argument("--explore", action="store_true", help="also run a short exploration of each configuration")
     e.add_argument("--explore-periods", type=float, default=d.explore_periods, help="exploration length in periods")
@@ -115,6 +119,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     names = list(CONFIGURATIONS) if args.configs == "all" else [n.strip() for n in args.configs.split(",")]
     fields = ("dt", "seed", "grid", "xi", "revolutions", "wander_runs", "wander_mu", "wander_after", "late", "bins")
     fields += ("every", "explore", "explore_periods", "explore_seeds", "explore_every")
+    fields += ("lock", "lock_runs", "lock_revolutions")
     try:
         args.settings = SweepSettings(names=tuple(names), **{f: getattr(args, f) for f in fields})
         args.workers = Workers(args.workers, args.ray_address, args.ray_cpus, args.threads)

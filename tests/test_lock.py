@@ -57,3 +57,32 @@ def test_lock_table_known_case():
     rows = lock_table(waves[:1], p[:1], mus, torch.zeros(1, 3, 2, dtype=torch.float64))
     assert math.isnan(rows[0].mu_c) and rows[0].ed_needed == math.inf
     assert rows[0].to_json()["wave"] == (1.0, -2.7)
+
+
+def test_lock_analysis_runs_the_ladder_from_given_waves():
+    """End to end on the paper's circuit (eager, a coarse step, a few periods): one row per wave
+    with its performance on the configuration's map and the measured wander per mu."""
+    from neurobody.analysis.lock import lock_analysis
+    from neurobody.architectures import PaperConfig
+    from neurobody.architectures.paper import EXPLORING_WAVES
+    from neurobody.blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS, landscape
+    from neurobody.experiments.massspring import massspring_circuit
+
+    config = PaperConfig(dt=0.05)
+    rows = lock_analysis(
+        massspring_circuit,
+        config,
+        mus=(0.9, 1.0),
+        waves=torch.tensor(EXPLORING_WAVES, dtype=torch.float64),
+        runs=1,
+        revolutions=3.0,
+    )
+    assert [r.wave for r in rows] == [tuple(w) for w in EXPLORING_WAVES]
+    expected = landscape(
+        torch.tensor(EXPLORING_WAVES, dtype=torch.float64),
+        torch.tensor(PAPER_CENTERS),
+        torch.tensor(PAPER_HEIGHTS),
+        0.4,
+    )
+    assert [r.performance for r in rows] == pytest.approx(expected.tolist())
+    assert all(len(r.step) == 2 and r.mu == (0.9, 1.0) for r in rows)

@@ -71,4 +71,6 @@ def test_settings_refuse_bad_sizes():
     with pytest.raises(ValueError, match="chunk"):
         Stepping(chunk=0)
     assert Stepping(eager=True).options()["compile"] is False
-    assert Stepping().options() == {"compile": "cpp_wrapper", "loop": True, "chunk": 1000, "progress": True}
+    # the fused step by default; unrolled chunks are torch.compile'd
+    assert Stepping().options() == {"compile": "fused", "loop": True, "chunk": 1000, "progress": True}
+    assert Stepping(unrolled=True).options()["compile"] == "cpp_wrapper"

@@ -110,3 +110,16 @@ def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
         rtol=0,
         atol=1e-12,
     )
+
+
+def test_sweep_with_the_lock_analysis_adds_its_columns(sweep, tmp_path):
+    """--lock adds each configuration's lock analysis and three columns; a landscape with no two
+    converged waves (a few revolutions here) gives none, shown as '-'."""
+    out = tmp_path / "sweep"
+    lock = ["--lock", "--lock-runs", "1", "--lock-revolutions", "4"]
+    summary = sweep.main(["--out", str(out), "--configs", "default"] + lock + TINY)
+    assert summary["configurations"]["default"]["lock"] == []
+    table = (out / "sweep_table.md").read_text()
+    assert "E_d needed to leave" in table
+    row = [line for line in table.splitlines() if line.startswith("| default |")][0]
+    assert row.rstrip(" |").endswith("- | - | -")

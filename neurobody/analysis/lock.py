@@ -189,13 +189,14 @@ def lock_analysis(
         build: the circuit builder (e.g. ``massspring_circuit``): ``build(config, initial_phase=)``.
         config: a :class:`~neurobody.architectures.PaperConfig` (its map gives ``P``).
         mus: the increasing ladder of fixed ``mu``.
-        waves: the patterns ``[W, 2]``; by default :func:`find_waves`.
+        waves: the patterns ``[W, 2]``; by default :func:`find_waves` (a 4 x 4 landscape of
+            ``revolutions`` periods).
         simulator: more :class:`~neurobody.simulator.Simulator` options (e.g. compiled stepping).
     """
     sim_opts = dict(simulator or {})
     sim_opts.setdefault("progress", False)
     if waves is None:
-        waves = find_waves(build, config, simulator=sim_opts)
+        waves = find_waves(build, config, revolutions=revolutions, simulator=sim_opts)
     waves = torch.as_tensor(waves, dtype=torch.float64).reshape(-1, 2)
     n_w, n_m = len(waves), len(mus)
     gen = torch.Generator().manual_seed(seed)

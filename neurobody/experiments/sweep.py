@@ -39,6 +39,7 @@ from typing import Any
 import torch
 
 from ..analysis import REGIONS, Landscape, phase_grid, phase_wander, random_phases
+from ..analysis.lock import lock_analysis
 from ..architectures import PaperConfig
 from ..blocks.bifurcation import z_of_mu
 from ..blocks.constants import PERIOD
@@ -94,6 +95,10 @@ CONFIGURATIONS: dict[str, tuple[str, PaperConfig]] = {
         "eq (20) with 2 sigma^2 = 0.4 (the caption's 'variance 0.4' as the exponent's denominator)",
         WORKING.with_(variance=0.2),
     ),
+    "exploring": (
+        "the exploring preset: epsilon 0.044, g 0.6, c 0.5, B and C moved from the waves, weights bounded",
+        PaperConfig.exploring(),
+    ),
 }
 #: the PaperConfig fields the circuit takes per system (per-batch tensors [B]) in a sweep batch
 BATCHED = ("ib_sign", "phase_offset", "prestretch", "spindle_weight", "g", "reference_length", "scale_length")
@@ -135,6 +140,10 @@ class SweepSettings:
         explore: also run a short exploration of each configuration (stage 3).
         explore_periods, explore_seeds, explore_every: its length in periods, systems of each
             kind, and sampling.
+        lock: also run the lock analysis of each configuration (:mod:`neurobody.analysis.lock`):
+            its two waves, their performance, the mu at which each is left and the E_d needed to
+            leave it, so that the table shows which readings can keep exploring at all.
+        lock_runs, lock_revolutions: its runs per wave and mu, and their length in periods.
     """
 
     names: tuple[str, ...] = tuple(CONFIGURATIONS)
@@ -153,6 +162,9 @@ class SweepSettings:
     explore_periods: float = 200
     explore_seeds: int = 2
     explore_every: int = 20
+    lock: bool = False
+    lock_runs: int = 2
+    lock_revolutions: float = 60
 
     def __post_init__(self) -> None:
         unknown = [n for n in self.names if n not in CONFIGURATIONS]
@@ -394,6 +406,9 @@ def sweep(
     configs = {name: CONFIGURATIONS[name][1].with_(dt=settings.dt) for name in settings.names}
     start = time.perf_counter()
     results, described, landscapes = landscapes_and_wander(settings, configs, out, stepping, resume, workers)
+    if settings.lock:
+        for name, config in configs.items():
+            results[name] = {**results[name], "lock": lock_of(settings, config, stepping)}
     if settings.explore:
         explored, more = explorations(settings, configs, out, stepping, resume, workers)
         described += more
@@ -410,6 +425,24 @@ def sweep(
         configurations=results,
         landscapes=landscapes,
     )
+
+
+def lock_of(settings: SweepSettings, config: PaperConfig, stepping: Stepping = DEFAULT_STEPPING) -> list[dict]:
+    """The lock analysis of one configuration (its waves from a 4 x 4 landscape), as JSON rows;
+    a configuration whose landscape has fewer than two converged waves gets an empty list."""
+    options = {**stepping.options(), "progress": False}
+    try:
+        rows = lock_analysis(
+            massspring_circuit,
+            config,
+            runs=settings.lock_runs,
+            revolutions=settings.lock_revolutions,
+            seed=settings.seed,
+            simulator=options,
+        )
+    except RuntimeError:  # no two converged waves (e.g. the printed model, where nothing moves)
+        return []
+    return [r.to_json() for r in rows]
 
 
 # -- outputs ----------------------------------------------------------------------------------------
@@ -458,6 +491,13 @@ def _table_row(name: str, result: dict) -> str:
         _fmt(100 * wander["cells_visited_fraction"], ".0f"),
         f"{wander['runs_wandering_at_end']}/{wander['runs']}",
     ]
+    if "lock" in result:
+        waves = result["lock"]
+        cells += [
+            " / ".join(_fmt(w["performance"]) for w in waves) or "-",
+            " / ".join(_fmt(w["mu_c"], "g") for w in waves) or "-",
+            " / ".join(_fmt(w["ed_needed"]) for w in waves) or "-",
+        ]
     if "explore" in result:
         d, e = result["explore"]["claims"]["d"], result["explore"]["claims"]["e"]
         cells += [
@@ -485,6 +525,8 @@ def write_table(result: SweepResult, path: Path) -> str:
         f"cells visited (% of {s['bins']}x{s['bins']})",
         "still moving",
     ]
+    if s.get("lock"):
+        head += ["P at the waves", "mu_c", "E_d needed to leave"]
     if s["explore"]:
         head += ["basic visits A/B/C/D", "basic locked", "learning: time in A", "max E basic / learning", "max abs w"]
     lines = [
@@ -502,7 +544,13 @@ def write_table(result: SweepResult, path: Path) -> str:
         " mean distance of the grid's end points from their starts). Step and cells: the wander runs' mean"
         " phase change per revolution and the torus cells their Poincare points visit after"
         f" {s['wander_after']:g} revolutions; still moving:"
-        f" runs whose step over the last {s['late']:g} revolutions exceeds {WANDERING_STEP:g} rad.",
+        f" runs whose step over the last {s['late']:g} revolutions exceeds {WANDERING_STEP:g} rad."
+        + (
+            " Lock analysis (per wave): P, the smallest mu from which on the wave is left, and the E_d a"
+            " system on it needs to leave (P / G^-1(mu_c)); above 1, the map's highest value, it never leaves."
+            if s.get("lock")
+            else ""
+        ),
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
