@@ -2,8 +2,8 @@
 
 Issue 11's figure is 1e6 simulated seconds (1e8 RK4 steps at dt = 0.01) of the explore recipe's
 recording (every 100 steps); ``--seconds`` sets the length, so a shorter soak can be run on a
-busy machine. The run uses the compiled loop (``loop=True, compile="cpp_wrapper"``, the recipes'
-default; ``--eager`` for the eager path, about 5 ms a step) and saves a checkpoint every
+busy machine. The run uses the fused step (``compile="fused"``, the recipes' default;
+``--eager`` for the eager path, about 5 ms a step) and saves a checkpoint every
 ``--checkpoint-seconds`` of wall time, as a long recipe run does.
 
 Printed: the resident memory at the start of the soak (after a short warm-up run that compiles)
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> dict:
         record=RECORD,
         every=args.every,
         chunk=args.every,
-        compile=False if args.eager else "cpp_wrapper",
+        compile=False if args.eager else "fused",
         loop=not args.eager,
         checkpoint_seconds=args.checkpoint_seconds,
         progress=False,
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> dict:
         "seconds": args.seconds,
         "batch": args.batch,
         "steps": run.steps,
-        "mode": "eager" if args.eager else "loop, cpp_wrapper",
+        "mode": "eager" if args.eager else "fused",
         "warm_up_s": warm_s,
         "wall_s": wall,
         "us_per_system_step": 1e6 * wall / steps,
