@@ -36,8 +36,9 @@ import torch  # noqa: E402
 from neurobody.analysis.paper_fit import DEFAULT_WEIGHTS, paper_objective  # noqa: E402
 from neurobody.architectures import PaperConfig  # noqa: E402
 from neurobody.calibration import FreeParameter, calibrate  # noqa: E402
-from neurobody.experiments.massspring import massspring_circuit  # noqa: E402
+from neurobody.experiments.massspring import massspring_circuit
 from neurobody.experiments.parallel import BACKENDS, Workers, ray_session, split_evaluate  # noqa: E402
+from neurobody.experiments.runs import Stepping  # noqa: E402
 
 #: What may be fitted: bounds, the printed value (None: the paper prints none that works) and the start.
 SPACE = {
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.out.exists() and any(args.out.iterdir()):
         raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
     args.out.mkdir(parents=True, exist_ok=True)
-    simulator = {} if args.eager else {"compile": "fused", "loop": True, "chunk": 50}
+    simulator = Stepping(eager=args.eager, progress=False).options()
     evaluate = paper_objective(
         massspring_circuit,
         PaperConfig(dt=args.dt),

@@ -22,6 +22,7 @@ import torch
 from neurobody.analysis.lock import lock_analysis
 from neurobody.architectures.paper import PRESETS
 from neurobody.experiments.massspring import massspring_circuit
+from neurobody.experiments.runs import Stepping
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -45,7 +46,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.out.exists() and any(args.out.iterdir()):
         raise SystemExit(f"{args.out} exists and is not empty: choose a new --out")
     args.out.mkdir(parents=True, exist_ok=True)
-    simulator = {} if args.eager else {"compile": "fused", "loop": True, "chunk": 50}
+    simulator = Stepping(eager=args.eager, progress=False).options()
     mus = [float(m) for m in args.mu.split(",")]
     out = {}
     for name in names:

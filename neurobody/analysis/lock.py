@@ -31,10 +31,15 @@ from .landscape_learning import Landscape
 from .lyapunov import lyapunov_of_circuit
 from .phase_space import phase_grid, phase_wander, wrap
 
-__all__ = ["WaveLock", "g_inverse", "destabilising_mu", "lock_table", "lock_analysis", "find_waves"]
+__all__ = ["NoWavesError", "WaveLock", "g_inverse", "destabilising_mu", "lock_table", "lock_analysis", "find_waves"]
 
 #: A run held at fixed mu has left its pattern when its phases move this much per revolution (rad).
 LEFT_STEP = 0.1
+
+
+class NoWavesError(RuntimeError):
+    """A landscape with fewer converged patterns than asked for (e.g. the printed model, where
+    nothing moves)."""
 
 
 def g_inverse(mu: Tensor | float, steepness: float = 16.0) -> Tensor:
@@ -161,7 +166,7 @@ def find_waves(
     land = Landscape.from_events(run.events["phase.phase"], phases[:, 1:3], homosynaptic_weights(3), duration)
     found = land.attractors()
     if len(found) < count:
-        raise RuntimeError(f"only {len(found)} converged patterns in a {grid}x{grid} landscape; need {count}")
+        raise NoWavesError(f"only {len(found)} converged patterns in a {grid}x{grid} landscape; need {count}")
     return torch.tensor([c["center"] for c in found[:count]], dtype=torch.float64)
 
 

@@ -39,7 +39,7 @@ from typing import Any
 import torch
 
 from ..analysis import REGIONS, Landscape, phase_grid, phase_wander, random_phases
-from ..analysis.lock import lock_analysis
+from ..analysis.lock import NoWavesError, lock_analysis
 from ..architectures import PaperConfig
 from ..blocks.bifurcation import z_of_mu
 from ..blocks.constants import PERIOD
@@ -440,7 +440,7 @@ def lock_of(settings: SweepSettings, config: PaperConfig, stepping: Stepping = D
             seed=settings.seed,
             simulator=options,
         )
-    except RuntimeError:  # no two converged waves (e.g. the printed model, where nothing moves)
+    except NoWavesError:  # no two converged waves (e.g. the printed model, where nothing moves)
         return []
     return [r.to_json() for r in rows]
 
