@@ -255,6 +255,22 @@ def test_bifurcation_ed_rules(rule):
     assert falling.tolist() == pytest.approx((-0.3 / (down * tau_e)).tolist())
 
 
+def test_bifurcation_ed_floor_is_a_minimum_aspiration():
+    """With ``ed_floor``, eq (10) relaxes E_d towards max(E, ed_floor): above the floor it is eq
+    (10) unchanged; below it E_d falls only to the floor, and rises back to it from below."""
+    floor = torch.tensor([0.0, 0.1, 0.1, 0.1], dtype=F64)
+    ctrl = BifurcationController(ed_floor=floor)
+    tau = ctrl.tau_e.item()
+    e_d = torch.tensor([[0.3], [0.3], [0.3], [0.05]], dtype=F64)
+    e = torch.tensor([[0.02], [0.02], [0.5], [0.02]], dtype=F64)
+    d = ctrl.derivative({"mu": torch.zeros(4, 1, dtype=F64), "E_d": e_d}, {"E": e})["E_d"][:, 0]
+    expected = [(0.02 - 0.3) / (5 * tau), (0.1 - 0.3) / (5 * tau), (0.5 - 0.3) / tau, (0.1 - 0.05) / tau]
+    assert d.tolist() == pytest.approx(expected, abs=1e-15)
+    # mu still follows G(E / E_d) of the actual performance, not of the floor
+    mu = ctrl.derivative({"mu": torch.zeros(4, 1, dtype=F64), "E_d": e_d}, {"E": e})["mu"][:, 0]
+    assert mu[1].item() == pytest.approx(1 / (1 + math.exp(16 * 0.02 / 0.3 - 8)) / PERIOD)
+
+
 def test_bifurcation_initial_state_and_events():
     ctrl = BifurcationController(initial_ed=torch.tensor([0.1, 0.2, 0.3, 0.4]))
     circuit = Circuit(blocks={"bif": ctrl}, constants={"bif.E": 0.5})
@@ -506,6 +522,8 @@ def test_phase_monitor_on_uniform_rotation(definition):
         (lambda: BifurcationController(tau_e=-2.0), "tau_e"),
         (lambda: BifurcationController(ed_rule="slow"), "ed_rule"),
         (lambda: BifurcationController(initial_ed=0.0), "initial_ed"),
+        (lambda: BifurcationController(ed_floor=-0.1), "ed_floor"),
+        (lambda: BifurcationController(ed_floor=math.nan), "ed_floor"),
         (lambda: AlphaMotorNeuron(0), "n"),
         (lambda: MuscleAfferents(2, scale_length=0.0), "scale_length"),
         (lambda: ReflexPlasticity(2, tau_eta=0.0), "tau_eta"),

@@ -104,6 +104,9 @@ class PaperConfig:
     scale_length: float | Tensor = 1.0
     ed_rule: str = "text"
     initial_ed: float | Tensor = 0.1
+    #: the minimum aspiration of eq (10) (an addition; 0 = as printed): E_d relaxes towards
+    #: max(E, ed_floor), so that it never decays onto a low-scoring stable pattern
+    ed_floor: float | Tensor = 0.0
     eps_stable: float = EPS_STABLE
     learning: float | Tensor = 1.0
     learning_target: str = "alpha"
@@ -300,6 +303,7 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             z_span=config.z_span,
             ed_rule=config.ed_rule,
             initial_ed=config.initial_ed,
+            ed_floor=config.ed_floor,
         )
         blocks["performance"] = performance
     else:

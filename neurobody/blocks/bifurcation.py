@@ -14,6 +14,13 @@ Eq (10)'s ``tau_d`` is asymmetric; two readings (``ed_rule``):
   tau_E`` while ``E > E_d`` (rising) and ``5 tau_E`` while ``E < E_d`` (falling).
 * ``"printed"``: ``tau_d = tau_E (4 H(dE_d/dt) + 1)``, i.e. ``5 tau_E`` while rising and ``tau_E``
   while falling. Since ``tau_d > 0``, ``sign(dE_d/dt) = sign(E - E_d)``.
+
+``ed_floor`` (an addition, 0 = eq (10) as printed) makes eq (10) relax towards ``max(E, ed_floor)``:
+the desired performance never decays below a minimum aspiration. Without it, ``E_d`` relaxes onto
+the score of any stable pattern, ``E / E_d`` goes to 1 and ``mu`` to ``G(1) < epsilon``: a stable
+pattern scoring below every pattern worth finding locks the search for good once ``E_d`` has decayed
+onto it (``neurobody.analysis.lock``'s ``E_d*``). A floor above ``E_d*`` keeps ``E / E_d`` at such a
+pattern low enough that it destabilises.
 """
 
 from __future__ import annotations
@@ -57,6 +64,8 @@ class BifurcationController(Block):
         steepness: the slope of ``G`` (> 0; 16, centred at ``E / E_d = 1/2``).
         ed_rule: ``"text"`` or ``"printed"``, the reading of eq (10) (see the module docstring).
         initial_ed: ``E_d(0)`` (> 0).
+        ed_floor: the minimum aspiration (>= 0; 0 = eq (10) as printed): eq (10) relaxes
+            towards ``max(E, ed_floor)`` (see the module docstring).
 
     Parameters may be floats or ``[B]`` tensors.
 
@@ -81,6 +90,7 @@ class BifurcationController(Block):
         steepness: float | Tensor = 16.0,
         ed_rule: str = "text",
         initial_ed: float | Tensor = 0.1,
+        ed_floor: float | Tensor = 0.0,
     ) -> None:
         super().__init__()
         check_positive(period=period)
@@ -88,6 +98,8 @@ class BifurcationController(Block):
         tau_e = 5 * period if tau_e is None else tau_e
         check_positive(tau_mu=tau_mu, tau_e=tau_e, eps_stable=eps_stable, steepness=steepness, initial_ed=initial_ed)
         check_choice("ed_rule", ed_rule, ED_RULES)
+        if not bool(torch.all(torch.as_tensor(ed_floor, dtype=torch.float64) >= 0)):
+            raise ValueError(f"ed_floor must be >= 0 (and finite), got {ed_floor}")
         self.ed_rule = ed_rule
         register_parameters(
             self,
@@ -99,6 +111,7 @@ class BifurcationController(Block):
             z_span=z_span,
             steepness=steepness,
             initial_ed=initial_ed,
+            ed_floor=ed_floor,
         )
         self.state_ports = (Port("mu", (1,)), Port("E_d", (1,)))
         self.input_ports = (Port("E", (1,)),)
@@ -108,9 +121,13 @@ class BifurcationController(Block):
         """``G`` of eq (9): ``1 / (1 + exp(k x - k/2))``, decreasing from 1 to 0."""
         return torch.sigmoid(self.steepness / 2 - self.steepness * ratio)
 
+    def aspiration(self, e: Tensor) -> Tensor:
+        """What eq (10) relaxes ``E_d`` towards: ``max(E, ed_floor)`` (``E`` without a floor)."""
+        return torch.maximum(e, self.ed_floor)
+
     def tau_d(self, state: TensorMap, inputs: TensorMap) -> Tensor:
         """Eq (10)'s asymmetric time constant under the chosen ``ed_rule``."""
-        rising = heaviside(inputs["E"] - state["E_d"])
+        rising = heaviside(self.aspiration(inputs["E"]) - state["E_d"])
         if self.ed_rule == "text":
             return self.tau_e * (5.0 - 4.0 * rising)
         return self.tau_e * (4.0 * rising + 1.0)
@@ -119,7 +136,7 @@ class BifurcationController(Block):
         mu, e_d, e = state["mu"], state["E_d"], inputs["E"]
         return {
             "mu": lowpass(mu, self.sigmoid(e / e_d), self.tau_mu),
-            "E_d": lowpass(e_d, e, self.tau_d(state, inputs)),
+            "E_d": lowpass(e_d, self.aspiration(e), self.tau_d(state, inputs)),
         }
 
     def state_output(self, state: TensorMap) -> dict[str, Tensor]:

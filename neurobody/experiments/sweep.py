@@ -107,6 +107,7 @@ BATCHED = ("ib_sign", "phase_offset", "prestretch", "spindle_weight", "g", "refe
 UNUSED_WITH_MU_HELD = (
     "ed_rule",
     "initial_ed",
+    "ed_floor",
     "learning_target",
     "performance",
     "centers",
