@@ -12,9 +12,11 @@ is the median over rounds.
 Stepping modes of :class:`~neurobody.simulator.Simulator`:
 
 - ``fused`` (the recipes' default): the step lowered to one C++ loop over systems and steps
-  (:mod:`neurobody.fused`), one call per recorded sample. Its compile is timed cold (an empty
-  cache folder): batch 1 and batch 8 compile different code (batch 8 has per-system
-  parameters), larger batches reuse batch 8's;
+  (:mod:`neurobody.fused`), chunks of the recipes' 1000 steps (10 samples taken inside each call).
+  Its compile is timed cold (an empty cache folder): batch 1 and batch 8 compile different code
+  (batch 8 has per-system parameters), larger batches reuse batch 8's;
+- ``fused1``: the same with one call per recorded sample (chunks of 100 steps), the fused step
+  before samples were taken inside a call;
 - ``loop``: inductor's compiled ``while_loop`` of single steps (C++ wrapper), about a minute and a
   half to compile per batch size;
 - ``unrolled``: compiled chunks of ``--chunk`` unrolled steps (the engine's first stepper).
@@ -44,6 +46,7 @@ from benchmarks.bench_step import numba_rate
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.constants import PERIOD
 from neurobody.experiments.massspring import massspring_circuit
+from neurobody.experiments.runs import LOOP_CHUNK
 from neurobody.simulator import Simulator
 
 #: the paper's run length per system, and the goals (issue 9)
@@ -65,13 +68,13 @@ class Stepper:
         phases = torch.zeros(batch, 3, dtype=torch.float64)
         phases[:, 1:] = torch.linspace(-3, 3, 2 * batch, dtype=torch.float64).reshape(batch, 2)
         circuit = massspring_circuit(PaperConfig(dt=DT, learning=learning), initial_phase=phases)
-        compile_arg = "fused" if mode == "fused" else "cpp_wrapper"
+        compile_arg = "fused" if mode.startswith("fused") else "cpp_wrapper"
         self.sim = Simulator(
             circuit,
             DT,
             record=RECORD,
             every=EVERY,
-            chunk=chunk if mode == "unrolled" else EVERY,
+            chunk={"unrolled": chunk, "fused": LOOP_CHUNK}.get(mode, EVERY),
             compile=compile_arg,
             loop=mode == "loop",
             progress=False,
@@ -86,7 +89,7 @@ class Stepper:
             self.code = inductor_loop_counts(max(codes, key=len))
         else:
             run = self.sim.run(state, self.sim.chunk * DT)
-            self.code = fused_counts(self.sim._compiled.source) if mode == "fused" else ""
+            self.code = fused_counts(self.sim._compiled.source) if mode.startswith("fused") else ""
         self.first_s = time.perf_counter() - start
         self.run = run
 
@@ -119,7 +122,7 @@ def inductor_loop_counts(code: str) -> str:
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--modes", default="fused", help="comma list of fused, loop, unrolled")
+    p.add_argument("--modes", default="fused,fused1", help="comma list of fused, fused1, loop, unrolled")
     p.add_argument("--batches", default="1,8,256")
     p.add_argument("--system-steps", type=float, default=4e5, help="system-steps per timed round and side")
     p.add_argument("--rounds", type=int, default=3)
@@ -163,7 +166,7 @@ def main(argv: list[str] | None = None) -> dict:
                 )
                 row["minutes"] = minutes
             results["rows"].append(row)
-    fused = [r["first_s"] for r in results["rows"] if r["mode"] == "fused"]
+    fused = [r["first_s"] for r in results["rows"] if r["mode"].startswith("fused")]
     if fused:
         ok = "meets" if max(fused) <= GOAL_COMPILE_S else "misses"
         print(f"fused: slowest first call (a cold compile) {max(fused):.1f} s ({ok} the goal of {GOAL_COMPILE_S} s)")

@@ -552,6 +552,12 @@ class FusedStepper:
         event_names: the events the step returns, in this order.
         slots: events of each kind kept per system and chunk.
         dt: the step (for the step times ``t0 + i * dt``).
+        samples: samples recorded per call. 1: the recorded ports at the end of the chunk
+            (``[B, *shape]`` each). More: the ports after every ``every``-th step of the
+            chunk, counted from ``skip`` steps before its start (``[samples, B, *shape]``
+            each, the first ``(skip + n) // every`` of them written), so that one call covers
+            many samples and the Python between calls is paid once for all of them.
+        every: steps between samples (with ``samples`` > 1).
 
     Raises:
         FusionError: the step uses an operation the fusion does not support, or no C++ compiler.
@@ -567,7 +573,12 @@ class FusedStepper:
         event_names: Sequence[str],
         slots: int,
         dt: float,
+        samples: int = 1,
+        every: int = 1,
     ) -> None:
+        if int(samples) < 1 or int(every) < 1:
+            raise ValueError(f"samples and every must be >= 1, got samples={samples}, every={every}")
+        self.samples, self.every = int(samples), int(every)
         self.circuit = circuit
         self.names = list(event_names)
         self.slots = int(slots)
@@ -626,13 +637,20 @@ class FusedStepper:
         for t_type, v_type, width in self.event_specs:
             self.real_sizes[t_type] = self.real_sizes.get(t_type, 0) + self.slots
             self.real_sizes[v_type] = self.real_sizes.get(v_type, 0) + self.slots * width
-        self.real_sizes[self.dtype] = self.real_sizes.get(self.dtype, 0) + sum(math.prod(s) for s in self.read_shapes)
+        per_sample = sum(math.prod(s) for s in self.read_shapes)
+        self.real_sizes[self.dtype] = self.real_sizes.get(self.dtype, 0) + self.samples * per_sample
         source = self._source(g_step, g_read, yc1, yd1, one, dt)
         self.source = source
         self.lib = _build(source)
         self.fn = self.lib.nb_chunk
         self.fn.restype = None
-        self.fn.argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_double, ctypes.POINTER(ctypes.c_void_p)]
+        self.fn.argtypes = [
+            ctypes.c_int64,
+            ctypes.c_int64,
+            ctypes.c_int64,
+            ctypes.c_double,
+            ctypes.POINTER(ctypes.c_void_p),
+        ]
         self.refresh()
 
     def _source(self, g_step, g_read, yc1, yd1, buffers, dt: float) -> str:
@@ -692,14 +710,27 @@ class FusedStepper:
         yd_r = np.array([Sym(f"yd{k}", self.dtype) for k in range(dd)], dtype=object).reshape(dd, 1)
         read_outs = _Lowering(g_read, em_read).run([yc_r, yd_r, *inputs])
         samples = []
+        # sample s of system b: [S, B, *shape] (S = 1: [B, *shape], s = 0)
         for k, out in enumerate(read_outs):
             flat = out.reshape(-1)
-            samples += [f"out[{k}][b * {flat.size} + {j}] = {_c(v)};" for j, v in enumerate(flat)]
+            samples += [f"out[{k}][(s * B + b) * {flat.size} + {j}] = {_c(v)};" for j, v in enumerate(flat)]
+        read = em_read.live([x for o in read_outs for x in o.reshape(-1)]) + samples
+        if self.samples > 1:
+            # inside the step loop, after the state is updated: step skip + i + 1 is due
+            in_loop = [
+                f"if ((skip + i + 1) % {self.every} == 0) {{",
+                f"  const int64_t s = (skip + i + 1) / {self.every} - 1;",
+                *("  " + x for x in read),
+                "}",
+            ]
+            at_end = []
+        else:
+            in_loop, at_end = [], ["{", "  const int64_t s = 0;", *("  " + x for x in read), "}"]
         n_ev = len(self.names)
         lines = [
             _PREAMBLE,
             # args: the state (yc then yd, [D, B] each), the finite flag, the buffers, the events, the samples
-            'extern "C" void nb_chunk(int64_t B, int64_t n, double t0, void** args) {',
+            'extern "C" void nb_chunk(int64_t B, int64_t n, int64_t skip, double t0, void** args) {',
             f"  {T}* yc = ({T}*)args[0];",
             f"  {T}* yd = yc + {dc} * B;",
             "  int64_t* finite = (int64_t*)args[1];",
@@ -715,7 +746,7 @@ class FusedStepper:
             "    for (int64_t i = 0; i < n; ++i) {",
             # t0 + i * dt as advance computes it (an int to double, then one product)
             f"      const double t = t0 + (double)i * {dt!r};",
-            *("      " + x for x in body + events + assign),
+            *("      " + x for x in body + events + assign + in_loop),
             "    }",
             *("    " + x for x in ev_store),
             *(f"    yc[{k} * B + b] = yc{k};" for k in range(dc)),
@@ -724,9 +755,7 @@ class FusedStepper:
                 f"    all_finite = all_finite && std::isfinite(y{k});"
                 for k in [f"c{j}" for j in range(dc)] + [f"d{j}" for j in range(dd)]
             ),
-            "    {",
-            *("      " + x for x in em_read.live([x for o in read_outs for x in o.reshape(-1)]) + samples),
-            "    }",
+            *("    " + x for x in at_end),
             "  }",
             "  finite[0] = all_finite;",
             "}",
@@ -772,16 +801,20 @@ class FusedStepper:
             count = ints[start : start + batch]
             steps = ints[start + batch : start + (1 + slots) * batch].view(slots, batch)
             events[name] = (count, steps, take(t_type, (slots, batch)), take(v_type, (slots, batch, width)))
-        samples = tuple(take(self.dtype, (batch, *s)) for s in self.read_shapes)
+        lead = (self.samples, batch) if self.samples > 1 else (batch,)
+        samples = tuple(take(self.dtype, (*lead, *s)) for s in self.read_shapes)
         pointers = [ints.data_ptr()] + [x.data_ptr() for e in events.values() for x in e]
         pointers += [x.data_ptr() for x in samples]
         views = (state[: dc * batch].view(dc, batch), state[dc * batch :].view(dd, batch))
         return state, views, events, samples, ints[0], pointers
 
-    def __call__(self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor) -> tuple:
+    def __call__(self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor, skip: int = 0) -> tuple:
         """The signature and results of :meth:`~neurobody.simulator.Simulator.advance_loop`, in
         buffers kept between calls: two sets, used in turn, so that the results of a call (the
-        state it started from, too) stay valid until the next but one."""
+        state it started from, too) stay valid until the next but one. ``skip``: the steps
+        since the last sample before the chunk (``samples`` > 1)."""
+        if self.samples > 1 and (int(skip) + int(n)) // self.every > self.samples:
+            raise ValueError(f"{n} steps after {skip} hold more than the {self.samples} samples of a call")
         if yc.dtype != self.dtype or yd.dtype != self.dtype:
             raise FusionError(f"the fused step was compiled for {self.dtype}, the state is {yc.dtype}")
         batch = yc.shape[-1]
@@ -792,7 +825,7 @@ class FusedStepper:
         state, (yc_out, yd_out), events, samples, finite, pointers = self._results[side]
         torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
         args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
-        self.fn(batch, int(n), float(t0), (ctypes.c_void_p * len(args))(*args))
+        self.fn(batch, int(n), int(skip), float(t0), (ctypes.c_void_p * len(args))(*args))
         return yc_out, yd_out, events, samples, finite
 
 

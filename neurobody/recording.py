@@ -24,6 +24,7 @@ import json
 import os
 import shutil
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -298,6 +299,14 @@ class Recorder:
             self.records[key][:, i] = v
         self.records["time"][:, i] = t
         self.samples += 1
+
+    def sample_many(self, times: Sequence[float], values: dict[tuple[str, str], Tensor]) -> None:
+        """Write ``len(times)`` samples at once (each value ``[S, B, ...]``, sample first)."""
+        i, m = self.samples, len(times)
+        for key, v in values.items():
+            self.records[key][:, i : i + m] = v.transpose(0, 1)
+        self.records["time"][:, i : i + m] = torch.tensor(times, dtype=self.records["time"].dtype)
+        self.samples += m
 
     def events(self, name: str, batch: Tensor, time: Tensor, values: Tensor) -> None:
         """Append event rows (kept in memory until the next :meth:`flush` when on disk)."""

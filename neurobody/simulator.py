@@ -57,7 +57,10 @@ class Simulator:
         record: keys ``"block.port"`` (state or output ports) to sample.
         every: sample every ``every`` steps (the initial state is sample 0).
         chunk: at most this many steps per call of the stepping function; the chunk used is the
-            largest divisor of ``every`` not above it, so samples fall on chunk ends.
+            largest divisor of ``every`` not above it, so samples fall on chunk ends. With
+            ``compile="fused"`` and no body, a chunk longer than ``every`` is a multiple of it
+            instead (``chunk // every`` samples taken inside each call of the C++ loop), so
+            that the Python between calls is paid once per that many samples.
         compile: compile the chunk with ``torch.compile`` (worth it for long runs; the first
             call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper (with
             ``loop`` it keeps the whole loop in C++). ``"fused"``: the fast path of long runs,
@@ -68,7 +71,8 @@ class Simulator:
             unrolling it: compile time no longer grows with ``chunk``, so ``chunk`` can be as
             large as ``every``. Events are kept in ``event_slots`` slots per system and chunk; a
             chunk with more events is stepped again unrolled, so none is lost.
-        event_slots: events of one kind a system can have in one looped chunk.
+        event_slots: events of one kind a system can have in one looped chunk (a fused chunk of
+            several samples: per sample).
         progress: show a progress bar.
         checkpoint_seconds: how often a streamed run saves a checkpoint (0: after every chunk).
         body: an :class:`~neurobody.body.ExternalBody` to co-simulate (explicit scheme): before
@@ -123,6 +127,12 @@ class Simulator:
             raise ValueError(f"compile must be False, True, 'cpp_wrapper' or 'fused', got {compile!r}")
         self.loop = bool(loop) or compile == "fused"
         self.event_slots = int(event_slots)
+        self._requested_chunk = int(chunk)
+        #: samples per call of the fused step (1: one at a chunk's end when due)
+        self._samples_per_call = 1
+        if compile == "fused" and body is None and int(chunk) > self.every:
+            self._samples_per_call = int(chunk) // self.every
+            self.chunk = self._samples_per_call * self.every
         self._compiled = None
         # the fused step also reads the held body's command at the end of a chunk (an eager
         # evaluation of the circuit costs a millisecond, a control step's worth of neural steps)
@@ -244,12 +254,16 @@ class Simulator:
                     yc,
                     yd,
                     list(self._event_specs),
-                    self.event_slots,
+                    self.event_slots * self._samples_per_call,
                     self.dt,
+                    samples=self._samples_per_call,
+                    every=self.every,
                 )
             except FusionError as error:
                 warnings.warn(f"{error}; stepping with loop=True, compile='cpp_wrapper' instead", stacklevel=3)
                 self.compile, self._compiled = "cpp_wrapper", None
+                self.chunk = largest_divisor_at_most(self.every, self._requested_chunk)
+                self._samples_per_call = 1
         if self.loop:
             if not self.compile:
                 return self.advance_loop
@@ -279,33 +293,57 @@ class Simulator:
             return self._held_command
         return self.circuit.input_value(self._command, yc, yd)
 
-    def _chunk(self, yc: Tensor, yd: Tensor, t_start: float, n: int) -> tuple:
+    def _chunk(self, yc: Tensor, yd: Tensor, t_start: float, n: int, skip: int = 0) -> tuple:
         """One chunk of ``n`` steps: the new state, the event rows ``(name, batch, time, values)``
-        in step order (then batch order), the recorded values at the end (``None``: not read)
-        and whether the state stayed finite."""
+        in step order (then batch order), the recorded values at the end (``None``: not read;
+        with several samples per call, each value ``[S, B, ...]`` holding the chunk's samples,
+        ``skip`` steps after the last one before it) and whether the state stayed finite."""
         t = torch.tensor(t_start, dtype=torch.float64)
         self._held_command = None
         if self.loop:
             advance = self._advance_fn(n, yc, yd)
-            yc_new, yd_new, events, samples, finite = advance(yc, yd, t, torch.tensor(n, dtype=torch.int64))
-            if isinstance(advance, FusedStepper) and self.body is not None:
+            fused = isinstance(advance, FusedStepper)
+            steps = torch.tensor(n, dtype=torch.int64)
+            yc_new, yd_new, events, samples, finite = (
+                advance(yc, yd, t, steps, skip) if fused else advance(yc, yd, t, steps)
+            )
+            if fused and self.body is not None:
                 *samples, command = samples
                 self._held_command = command.clone()
+            slots = self.event_slots * (self._samples_per_call if fused else 1)
             # the most events of each kind a system had (one small op for all kinds: per chunk, it counts)
             most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
-            if all(m <= self.event_slots for m in most):
+            if all(m <= slots for m in most):
                 read = dict(zip(self._keys, samples, strict=True))
                 happened = {name: e for (name, e), m in zip(events.items(), most, strict=True) if m}
                 return yc_new, yd_new, self._loop_rows(happened, yc.shape[-1]), read, finite
             # more events than slots in this chunk: step it again unrolled, so that none is lost
         unrolled = self.advance if self.loop else self._advance_fn(n, yc, yd)
-        yc_new, yd_new, events, finite = unrolled(yc, yd, t, n)
+        if self._samples_per_call == 1:
+            yc_new, yd_new, events, finite = unrolled(yc, yd, t, n)
+            return yc_new, yd_new, self._unrolled_rows(events), None, finite
+        # a chunk of several samples: in pieces that end where samples are due, each one read
+        rows, reads, done, finite = [], [], 0, torch.tensor(True)
+        while done < n:
+            k = min(self.every - (skip + done) % self.every, n - done)
+            yc, yd, events, ok = unrolled(yc, yd, torch.tensor(t_start + done * self.dt, dtype=torch.float64), k)
+            rows += self._unrolled_rows(events)
+            finite = finite & ok
+            done += k
+            if (skip + done) % self.every == 0:
+                reads.append(self._read(yc, yd))
+        read = {key: torch.stack([r[key] for r in reads]) for key in self._keys} if reads else None
+        return yc, yd, rows, read, finite
+
+    @staticmethod
+    def _unrolled_rows(events: dict) -> list[tuple[str, Tensor, Tensor, Tensor]]:
+        """The event rows of an unrolled chunk's stacked events, in step order (then batch order)."""
         rows = []
         for name, (mask, at, values) in events.items():
             step_idx, b_idx = mask.nonzero(as_tuple=True)
             if step_idx.numel():
                 rows.append((name, b_idx, at[step_idx, b_idx], values[step_idx, b_idx]))
-        return yc_new, yd_new, rows, None, finite
+        return rows
 
     @staticmethod
     def _loop_rows(events: dict, batch: int) -> list[tuple[str, Tensor, Tensor, Tensor]]:
@@ -438,11 +476,12 @@ class Simulator:
         try:
             while done < steps:
                 n = min(self.chunk, steps - done)
-                due = (done + n) % self.every == 0
+                skip = done % self.every
+                due = (skip + n) // self.every  # samples in this chunk
                 t_start = t0 + done * self.dt
                 if self.body is not None:
                     yc, yd = self.circuit.assign(yc, yd, self._command.block, self.body.observe())
-                yc_new, yd_new, rows, samples, finite = self._chunk(yc, yd, t_start, n)
+                yc_new, yd_new, rows, samples, finite = self._chunk(yc, yd, t_start, n, skip)
                 if not bool(finite):
                     self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
                 if self.body is not None:
@@ -452,7 +491,11 @@ class Simulator:
                 done += n
                 for name, b_idx, t, v in rows:
                     recorder.events(name, b_idx, t, v)
-                if due:
+                if due and samples is not None and self._samples_per_call > 1:
+                    first = done - n - skip + self.every
+                    times = [t0 + (first + j * self.every) * self.dt for j in range(due)]
+                    recorder.sample_many(times, {k: v[:due] for k, v in samples.items()})
+                elif due:
                     # the unrolled chunk reads eagerly: one compiled graph per chunk is enough
                     recorder.sample(t0 + done * self.dt, samples if samples is not None else self._read(yc, yd))
                 bar.update(n)

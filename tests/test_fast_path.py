@@ -63,6 +63,26 @@ def test_fused_paper_circuit_equals_eager_stepping():
     assert fused.meta["compile"] == "fused"
 
 
+def test_fused_samples_inside_a_call_equal_one_sample_per_call():
+    """A fused chunk of several samples (chunk 200 = 4 samples of every 50 steps) records what
+    eager stepping with one sample per chunk records, with a last chunk cut short (615 steps:
+    200, 200, 200, 15, the last 15 steps unsampled), and a run continued from a step that is not
+    a chunk's end (skip)."""
+    phases = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0]], dtype=torch.float64)
+    circuit = massspring_circuit(PaperConfig(learning=torch.tensor([0.0, 1.0]), dt=0.02), initial_phase=phases)
+    record = ["performance.E", "controller.mu", "plasticity.w", "phase.phi"]
+    eager = Simulator(circuit, 0.02, record=record, every=50, chunk=50, progress=False)
+    fused = Simulator(circuit, 0.02, record=record, every=50, chunk=200, progress=False, compile="fused")
+    assert fused.chunk == 200 and eager.chunk == 50
+    state = circuit.initial_state(2)
+    want, got = (sim.run(state, 12.3) for sim in (eager, fused))
+    assert got.records.shape[-1] == want.records.shape[-1] == 13  # samples at 0, 50, ..., 600
+    _assert_close(want, got)
+    # on from step 615 (15 steps after a sample): the next call's first sample comes 35 steps in
+    more = [sim.run(run.state, 5.0, t0=run.t) for sim, run in ((eager, want), (fused, got))]
+    _assert_close(*more)
+
+
 def _tutorial_namespace() -> dict:
     """The tutorial's imports and the blocks it defines (its code blocks that define classes)."""
     namespace: dict = {"__name__": "tutorial_custom_block"}
@@ -109,14 +129,15 @@ class Ticker(Block):
         return {"n": n}, {"tick": Event(tick, (t + dt).expand(n.shape[0]), n)}
 
 
-@pytest.mark.parametrize("slots", [5, 2])
-def test_fused_events_are_neither_lost_nor_duplicated(slots):
+@pytest.mark.parametrize("slots, chunk", [(5, 5), (2, 5), (10, 30), (9, 30)])
+def test_fused_events_are_neither_lost_nor_duplicated(slots, chunk):
     """Chunks of 5 steps: system 0 has an event in every step (5 per chunk: all the slots, or more
     than 2 slots hold, when the chunk is stepped again eagerly), system 1 at each chunk's last step,
-    system 2 every 7 steps, across chunk ends."""
+    system 2 every 7 steps, across chunk ends. Chunks of 30 steps (3 samples per call, slots per
+    sample): 30 events of system 0 fill 3 x 10 slots, or overflow 3 x 9."""
     periods = torch.tensor([1.0, 5.0, 7.0], dtype=torch.float64)
     circuit = Circuit({"tick": Ticker(periods), "osc": Oscillator()}, constants={"osc.f": 0.0})
-    eager, fused = _runs(circuit, 3, 0.6, 0.01, ["tick.n", "osc.q"], every=10, chunk=5, event_slots=slots)
+    eager, fused = _runs(circuit, 3, 0.6, 0.01, ["tick.n", "osc.q"], every=10, chunk=chunk, event_slots=slots)
     _assert_close(eager, fused)
     ticks = fused.events["tick.tick"]
     for b, period in enumerate(periods.tolist()):
