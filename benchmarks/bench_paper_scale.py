@@ -12,7 +12,7 @@ is the median over rounds.
 Stepping modes of :class:`~neurobody.simulator.Simulator`:
 
 - ``fused`` (the recipes' default): the step lowered to one C++ loop over systems and steps
-  (:mod:`neurobody.fused`), chunks of the recipes' 1000 steps (10 samples taken inside each call).
+  (:mod:`neurobody.fused`), chunks of the recipes' 5000 steps (50 samples taken inside each call).
   Its compile is timed cold (an empty cache folder): batch 1 and batch 8 compile different code
   (batch 8 has per-system parameters), larger batches reuse batch 8's;
 - ``fused1``: the same with one call per recorded sample (chunks of 100 steps), the fused step

@@ -38,6 +38,10 @@ from .versioning import RunMismatchError, circuit_hash, differences
 __all__ = ["Simulator", "SimulationError"]
 
 
+#: the most samples one call of the fused step takes (its event slots grow with them)
+MAX_SAMPLES_PER_CALL = 64
+
+
 class SimulationError(RuntimeError):
     """A run stopped: the message names the block and state key and the batch elements; the run
     folder (``path``) keeps everything recorded until then and the last finite state."""
@@ -59,8 +63,9 @@ class Simulator:
         chunk: at most this many steps per call of the stepping function; the chunk used is the
             largest divisor of ``every`` not above it, so samples fall on chunk ends. With
             ``compile="fused"`` and no body, a chunk longer than ``every`` is a multiple of it
-            instead (``chunk // every`` samples taken inside each call of the C++ loop), so
-            that the Python between calls is paid once per that many samples.
+            instead (``chunk // every`` samples taken inside each call of the C++ loop, at most
+            :data:`MAX_SAMPLES_PER_CALL`), so that the Python between calls is paid once per
+            that many samples.
         compile: compile the chunk with ``torch.compile`` (worth it for long runs; the first
             call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper (with
             ``loop`` it keeps the whole loop in C++). ``"fused"``: the fast path of long runs,
@@ -131,7 +136,7 @@ class Simulator:
         #: samples per call of the fused step (1: one at a chunk's end when due)
         self._samples_per_call = 1
         if compile == "fused" and body is None and int(chunk) > self.every:
-            self._samples_per_call = int(chunk) // self.every
+            self._samples_per_call = min(int(chunk) // self.every, MAX_SAMPLES_PER_CALL)
             self.chunk = self._samples_per_call * self.every
         self._compiled = None
         # the fused step also reads the held body's command at the end of a chunk (an eager

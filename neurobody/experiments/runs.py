@@ -13,9 +13,10 @@ from ..recording import Run
 
 __all__ = ["DEFAULT_STEPPING", "LOOP_CHUNK", "UNROLLED_CHUNK", "Stepping", "complete_run", "new_out_folder"]
 
-#: steps per call: a looped chunk compiles one step whatever its length; an unrolled one compiles
+#: steps per call: a looped chunk compiles one step whatever its length (a fused one takes its
+#: samples inside the call: 50 at the paper scale's every 100 steps); an unrolled one compiles
 #: every step of it (minutes at 4 steps)
-LOOP_CHUNK, UNROLLED_CHUNK = 1000, 2
+LOOP_CHUNK, UNROLLED_CHUNK = 5000, 2
 
 
 @dataclass(frozen=True)
