@@ -27,6 +27,7 @@ for ``loop`` the kernels called and buffers allocated per iteration of inductor'
 
     python -m benchmarks.bench_paper_scale                       # fused at batch 1, 8, 256
     python -m benchmarks.bench_paper_scale --modes fused,loop --batches 8
+    python -m benchmarks.bench_paper_scale --batches 8 --threads 1,2  # the fused loop on 2 threads too
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ class Stepper:
     """The explore recipe's batch (half basic, half learning) in one stepping mode, compiled by
     the first call, then run on from where it stopped."""
 
-    def __init__(self, batch: int, mode: str, chunk: int) -> None:
+    def __init__(self, batch: int, mode: str, chunk: int, threads: int = 1) -> None:
         half = max(batch // 2, 1)
         learning = torch.tensor([0.0] * (batch - half) + [1.0] * half, dtype=torch.float64)
         phases = torch.zeros(batch, 3, dtype=torch.float64)
@@ -78,6 +79,7 @@ class Stepper:
             compile=compile_arg,
             loop=mode == "loop",
             progress=False,
+            threads=threads,
         )
         self.batch = batch
         state = circuit.initial_state(batch)
@@ -127,6 +129,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--system-steps", type=float, default=4e5, help="system-steps per timed round and side")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--chunk", type=int, default=2, help="steps per call of the unrolled mode")
+    p.add_argument(
+        "--threads", default="1", help="comma list: threads the fused modes split the systems over (numba: 1)"
+    )
     p.add_argument("--json", default=None, help="also write the results here")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -140,21 +145,23 @@ def main(argv: list[str] | None = None) -> dict:
     results: dict = {"steps_per_system": total_steps, "rows": []}
     for batch in (int(b) for b in args.batches.split(",")):
         steps = max(int(args.system_steps // batch), 2 * EVERY) // EVERY * EVERY
-        for mode in args.modes.split(","):
-            stepper = Stepper(batch, mode, args.chunk)
+        runs = [(m, t) for m in args.modes.split(",") for t in (args.threads.split(",") if "fused" in m else ["1"])]
+        for mode, threads in runs:
+            stepper = Stepper(batch, mode, args.chunk, int(threads))
+            label = mode if threads == "1" else f"{mode}x{threads}"
             pairs = []
             for _ in range(args.rounds):
                 base = numba_rate(batch, steps, DT, repeats=1)
                 pairs.append((base, stepper.rate(steps)))
             ratio = statistics.median(r / b for b, r in pairs)
             rate, base = max(r for _, r in pairs), max(b for b, _ in pairs)
-            goal = GOAL_RATIO.get(batch)
+            goal = GOAL_RATIO.get(batch) if threads == "1" else None  # the goals are for one thread
             verdict = "" if goal is None else f" ({'meets' if ratio >= goal else 'misses'} {goal:g}x)"
             print(
-                f"B={batch:<4d} {mode:8s} {rate:12,.0f} system-steps/s  numba {base:12,.0f}"
+                f"B={batch:<4d} {label:8s} {rate:12,.0f} system-steps/s  numba {base:12,.0f}"
                 f"  ratio {ratio:.3f}{verdict}  first call {stepper.first_s:.1f} s"
             )
-            row = {"batch": batch, "mode": mode, "rate": rate, "numba": base, "ratio": ratio}
+            row = {"batch": batch, "mode": mode, "threads": int(threads), "rate": rate, "numba": base, "ratio": ratio}
             row |= {"first_s": stepper.first_s, "code": stepper.code}
             if stepper.code:
                 print(f"       generated code: {stepper.code}")

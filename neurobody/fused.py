@@ -12,7 +12,8 @@ and a sum over units an unrolled sum. That code is emitted as the body of
         store its state; evaluate the recorded ports
 
 compiled with the system's C++ compiler and called through ``ctypes``: nothing is allocated per
-step and the state stays in local variables. Any circuit of blocks takes this path, a user's own blocks
+step and the state stays in local variables. The systems of a call may be split over threads
+(``threads``), each system's arithmetic unchanged. Any circuit of blocks takes this path, a user's own blocks
 included, as long as its step uses the aten operations in :data:`ELEMENTWISE` and the shape
 operations below (an unsupported one raises :class:`FusionError`, naming it); nothing in it knows
 the paper's circuit. Requirements that tracing imposes: blocks never mix systems (the trace is of
@@ -182,6 +183,8 @@ _CLAMP = aten.clamp.default
 _PREAMBLE = r"""
 #include <cmath>
 #include <cstdint>
+#include <thread>
+#include <vector>
 // NaN-propagating, as torch.minimum / maximum / clamp
 template <class T, class U> static inline auto nb_min(T a, U b) { return (a < b || a != a) ? a : (decltype(a + b))b; }
 template <class T, class U> static inline auto nb_max(T a, U b) { return (a > b || a != a) ? a : (decltype(a + b))b; }
@@ -521,7 +524,12 @@ def _build(source: str) -> ctypes.CDLL:
     if cxx is None:
         raise FusionError("the fused step needs a C++ compiler (set $CXX): none of c++, g++, clang++ was found")
     flags = CXXFLAGS + (LARGE_STEP_FLAGS if source.count(";") > LARGE_STEP else [])
-    flags = os.environ.get("NEUROBODY_CXXFLAGS", " ".join(flags)).split() + ["-std=c++17", "-shared", "-fPIC"]
+    flags = os.environ.get("NEUROBODY_CXXFLAGS", " ".join(flags)).split() + [
+        "-std=c++17",
+        "-shared",
+        "-fPIC",
+        "-pthread",
+    ]
     # -march=native: the library is this machine's
     key = hashlib.sha256((platform.node() + cxx + " ".join(flags) + source).encode()).hexdigest()[:24]
     folder = _cache_dir()
@@ -558,6 +566,8 @@ class FusedStepper:
             each, the first ``(skip + n) // every`` of them written), so that one call covers
             many samples and the Python between calls is paid once for all of them.
         every: steps between samples (with ``samples`` > 1).
+        threads: threads the systems are split over in each call (``None``: torch's intra-op
+            threads, :func:`torch.get_num_threads`, at the call); the numbers do not depend on it.
 
     Raises:
         FusionError: the step uses an operation the fusion does not support, or no C++ compiler.
@@ -575,10 +585,14 @@ class FusedStepper:
         dt: float,
         samples: int = 1,
         every: int = 1,
+        threads: int | None = None,
     ) -> None:
         if int(samples) < 1 or int(every) < 1:
             raise ValueError(f"samples and every must be >= 1, got samples={samples}, every={every}")
+        if threads is not None and int(threads) < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
         self.samples, self.every = int(samples), int(every)
+        self.threads = None if threads is None else int(threads)
         self.circuit = circuit
         self.names = list(event_names)
         self.slots = int(slots)
@@ -649,6 +663,7 @@ class FusedStepper:
             ctypes.c_int64,
             ctypes.c_int64,
             ctypes.c_double,
+            ctypes.c_int64,
             ctypes.POINTER(ctypes.c_void_p),
         ]
         self.refresh()
@@ -730,15 +745,16 @@ class FusedStepper:
         lines = [
             _PREAMBLE,
             # args: the state (yc then yd, [D, B] each), the finite flag, the buffers, the events, the samples
-            'extern "C" void nb_chunk(int64_t B, int64_t n, int64_t skip, double t0, void** args) {',
+            # systems b_lo..b_hi-1; each writes only its own state, events and samples
+            "static void nb_range(int64_t B, int64_t b_lo, int64_t b_hi, int64_t n, int64_t skip, double t0,",
+            "                     void** args, bool* finite_out) {",
             f"  {T}* yc = ({T}*)args[0];",
             f"  {T}* yd = yc + {dc} * B;",
-            "  int64_t* finite = (int64_t*)args[1];",
             f"  void** ev = args + {first_event};",
             f"  {T}** out = ({T}**)(args + {first_event + slot * n_ev});",
             "  bool all_finite = true;",
             *("  " + x for x in prologue + ev_decl),
-            "  for (int64_t b = 0; b < B; ++b) {",
+            "  for (int64_t b = b_lo; b < b_hi; ++b) {",
             *("    " + x for x in per_system),
             *(f"    {T} yc{k} = yc[{k} * B + b];" for k in range(dc)),
             *(f"    {T} yd{k} = yd[{k} * B + b];" for k in range(dd)),
@@ -757,7 +773,23 @@ class FusedStepper:
             ),
             *("    " + x for x in at_end),
             "  }",
-            "  finite[0] = all_finite;",
+            "  *finite_out = all_finite;",
+            "}",
+            # the systems split over `threads` threads (this one among them), joined before return
+            'extern "C" void nb_chunk(int64_t B, int64_t n, int64_t skip, double t0, int64_t threads, void** args) {',
+            "  const int64_t k = threads < 1 ? 1 : (threads > B ? B : threads);",
+            "  std::vector<char> ok(k, 1);",
+            "  std::vector<std::thread> pool;",
+            "  for (int64_t j = 1; j < k; ++j)",
+            "    pool.emplace_back([=, &ok] { bool f; nb_range(B, j * B / k, (j + 1) * B / k, n, skip, t0, args, &f);"
+            " ok[j] = f; });",
+            "  bool f0;",
+            "  nb_range(B, 0, B / k, n, skip, t0, args, &f0);",
+            "  ok[0] = f0;",
+            "  for (auto& th : pool) th.join();",
+            "  bool all = true;",
+            "  for (char c : ok) all = all && c;",
+            "  ((int64_t*)args[1])[0] = all;",
             "}",
         ]
         return "\n".join(lines) + "\n"
@@ -825,7 +857,8 @@ class FusedStepper:
         state, (yc_out, yd_out), events, samples, finite, pointers = self._results[side]
         torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
         args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
-        self.fn(batch, int(n), int(skip), float(t0), (ctypes.c_void_p * len(args))(*args))
+        threads = torch.get_num_threads() if self.threads is None else self.threads
+        self.fn(batch, int(n), int(skip), float(t0), threads, (ctypes.c_void_p * len(args))(*args))
         return yc_out, yd_out, events, samples, finite
 
 

@@ -88,6 +88,8 @@ class Simulator:
             ``control_steps``. The body's own state is not part of a saved run.
         body_block: the circuit's held-body block.
         control_steps: neural steps per control step (with ``body``).
+        threads: threads the fused step splits the systems over (``None``: torch's intra-op
+            threads, :func:`torch.get_num_threads`); the numbers do not depend on it.
     """
 
     def __init__(
@@ -106,6 +108,7 @@ class Simulator:
         control_steps: int | None = None,
         loop: bool = False,
         event_slots: int = 4,
+        threads: int | None = None,
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be > 0, got {dt}")
@@ -115,6 +118,9 @@ class Simulator:
             raise ValueError(f"checkpoint_seconds must be >= 0, got {checkpoint_seconds}")
         if int(event_slots) < 1:
             raise ValueError(f"event_slots must be >= 1, got {event_slots}")
+        if threads is not None and int(threads) < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        self.threads = None if threads is None else int(threads)
         self.circuit = circuit
         self.dt = float(dt)
         self.method = method
@@ -263,6 +269,7 @@ class Simulator:
                     self.dt,
                     samples=self._samples_per_call,
                     every=self.every,
+                    threads=self.threads,
                 )
             except FusionError as error:
                 warnings.warn(f"{error}; stepping with loop=True, compile='cpp_wrapper' instead", stacklevel=3)

@@ -83,6 +83,32 @@ def test_fused_samples_inside_a_call_equal_one_sample_per_call():
     _assert_close(*more)
 
 
+def test_fused_threads_split_the_systems_bit_for_bit():
+    """Simulator(threads=k) splits the fused loop's systems over k threads (by default torch's
+    intra-op threads): the same numbers to the bit as one thread (each system's arithmetic is its
+    own), with 5 systems over 1, 2, 3 (and 2 through torch.set_num_threads)."""
+    phases = torch.linspace(-3, 3, 15, dtype=torch.float64).reshape(5, 3)
+    config = PaperConfig(learning=torch.tensor([0.0, 1.0, 0.0, 1.0, 1.0]), dt=0.02)
+    circuit = massspring_circuit(config, initial_phase=phases)
+    record = ["performance.E", "plasticity.w", "phase.phi"]
+
+    def run(threads):
+        sim = Simulator(
+            circuit, 0.02, record=record, every=25, chunk=100, progress=False, compile="fused", threads=threads
+        )
+        return sim.run(circuit.initial_state(5), 10.0)
+
+    runs = [run(k) for k in (1, 2, 3)]
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        runs.append(run(None))
+    finally:
+        torch.set_num_threads(before)
+    for other in runs[1:]:
+        _assert_close(runs[0], other, atol=0.0)
+
+
 def _tutorial_namespace() -> dict:
     """The tutorial's imports and the blocks it defines (its code blocks that define classes)."""
     namespace: dict = {"__name__": "tutorial_custom_block"}

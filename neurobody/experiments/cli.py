@@ -23,7 +23,12 @@ def add_stepping_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup)
         type=int,
         help=f"steps per call (default {LOOP_CHUNK}; {UNROLLED_CHUNK} with --unrolled, whose compile grows with it)",
     )
-    p.add_argument("--threads", type=int, default=1, help="torch threads (more oversubscribe a busy machine)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads, and the fused step's threads over systems (more oversubscribe a busy machine)",
+    )
     p.add_argument("--no-progress", action="store_true")
 
 
