@@ -12,7 +12,7 @@ with a control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration
 changing load hits both alike; the ratio is the median over rounds. Goal (issue 9): the fused
 closed loop >= 0.8 of raw physics at batch 32.
 
-    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--profile]
+    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--profile] [--neural-threads 1,2]
 
 The closed loop runs eagerly and with ``Simulator(compile="fused")`` (the step as one C++ loop,
 the robot recipe's default); ``--compile`` also with ``Simulator(compile=True)`` (torch.compile
@@ -69,7 +69,7 @@ class RawStepping:
 class ClosedLoop:
     """The full architecture around ``make(batch)``, run on from where it stopped."""
 
-    def __init__(self, make, batch: int, compile: bool | str = False):
+    def __init__(self, make, batch: int, compile: bool | str = False, threads: int = 1):
         body = make(batch=batch)
         learning = torch.ones(batch, dtype=torch.float64)
         config = PaperConfig(performance="speed", tau=TAU, period=PERIOD * TAU, speed_scale=10.0, learning=learning)
@@ -85,6 +85,7 @@ class ClosedLoop:
             body=body,
             progress=False,
             compile=compile,
+            threads=threads,
         )
         self.body = body
         start = time.perf_counter()
@@ -137,6 +138,11 @@ def main() -> None:
     parser.add_argument("--batches", default="1,32")
     parser.add_argument("--bodies", default="swimmer,quadruped")
     parser.add_argument("--profile", action="store_true", help="cProfile the eager closed loop at batch 32")
+    parser.add_argument(
+        "--neural-threads",
+        default="1",
+        help="comma list: threads the fused neural step splits the systems over (between physics calls)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, mujoco {mujoco.__version__}, 1 torch thread, {os.cpu_count()} CPUs")
@@ -150,9 +156,12 @@ def main() -> None:
                 f"{name:9s} B={batch:2d}  raw {eager['raw'] / 1e3:6.1f} k steps/s  closed loop (eager)"
                 f" {eager['loop'] / 1e3:6.1f} k steps/s  ratio {eager['ratio']:.2f}"
             )
-            for wanted, compile, label in ((True, "fused", "fused"), (args.compile, True, "compiled")):
+            modes = [
+                (True, "fused", int(t), "fused" + ("" if t == "1" else f"x{t}")) for t in args.neural_threads.split(",")
+            ]
+            for wanted, compile, threads, label in modes + [(args.compile, True, 1, "compiled")]:
                 if wanted:
-                    compiled = ClosedLoop(make, batch, compile=compile)
+                    compiled = ClosedLoop(make, batch, compile=compile, threads=threads)
                     fast = compare(raw, compiled, args.rounds, args.seconds)
                     line += (
                         f"  | {label} {fast['loop'] / 1e3:6.1f} k steps/s ratio {fast['ratio']:.2f}"
