@@ -61,6 +61,10 @@ _CTYPES = {
 }
 
 
+#: statements (about a nanosecond each) a thread of a call must get before the call starts it
+MIN_WORK_PER_THREAD = 500_000
+
+
 class FusionError(RuntimeError):
     """The step cannot be fused (an unsupported operation, or no C++ compiler)."""
 
@@ -655,6 +659,8 @@ class FusedStepper:
         self.real_sizes[self.dtype] = self.real_sizes.get(self.dtype, 0) + self.samples * per_sample
         source = self._source(g_step, g_read, yc1, yd1, one, dt)
         self.source = source
+        #: statements per step of one system (the work a call's threads share)
+        self.statements = max(1, source.count(";"))
         self.lib = _build(source)
         self.fn = self.lib.nb_chunk
         self.fn.restype = None
@@ -858,6 +864,8 @@ class FusedStepper:
         torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
         args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
         threads = torch.get_num_threads() if self.threads is None else self.threads
+        # a thread is started per call: only where it gets enough work to pay for its start
+        threads = max(1, min(threads, batch * int(n) * self.statements // MIN_WORK_PER_THREAD))
         self.fn(batch, int(n), int(skip), float(t0), threads, (ctypes.c_void_p * len(args))(*args))
         return yc_out, yd_out, events, samples, finite
 

@@ -86,7 +86,8 @@ def test_fused_samples_inside_a_call_equal_one_sample_per_call():
 def test_fused_threads_split_the_systems_bit_for_bit():
     """Simulator(threads=k) splits the fused loop's systems over k threads (by default torch's
     intra-op threads): the same numbers to the bit as one thread (each system's arithmetic is its
-    own), with 5 systems over 1, 2, 3 (and 2 through torch.set_num_threads)."""
+    own), with 5 systems over 1, 2, 3 (and 2 through torch.set_num_threads), in calls of 400
+    steps (enough work for 3 threads: a call starts a thread per MIN_WORK_PER_THREAD statements)."""
     phases = torch.linspace(-3, 3, 15, dtype=torch.float64).reshape(5, 3)
     config = PaperConfig(learning=torch.tensor([0.0, 1.0, 0.0, 1.0, 1.0]), dt=0.02)
     circuit = massspring_circuit(config, initial_phase=phases)
@@ -94,7 +95,7 @@ def test_fused_threads_split_the_systems_bit_for_bit():
 
     def run(threads):
         sim = Simulator(
-            circuit, 0.02, record=record, every=25, chunk=100, progress=False, compile="fused", threads=threads
+            circuit, 0.02, record=record, every=25, chunk=400, progress=False, compile="fused", threads=threads
         )
         return sim.run(circuit.initial_state(5), 10.0)
 
