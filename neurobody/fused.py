@@ -505,8 +505,11 @@ def _like(node, args) -> list:
 #: the compiler's options ($NEUROBODY_CXXFLAGS replaces them): IEEE arithmetic but for divisions
 #: by one value, done as products with its reciprocal (a parameter divides dozens of terms of a
 #: step; results move by rounding only: 1e-14 over 2000 steps of the paper's circuit), and no
-#: floating-point traps to preserve (which frees if-conversion). About 10-20% faster at batch 8
-CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-freciprocal-math"]
+#: floating-point traps to preserve (which frees if-conversion). About 10-20% faster at batch 8.
+#: No contraction into fused multiply-adds: the compiler would choose them by the code around a
+#: step, so a run's numbers would depend on what it records (a replay recording other ports
+#: differed from its exploration by 1e-17); without them, no slower here
+CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-freciprocal-math", "-ffp-contract=off"]
 #: added for a step of more statements than LARGE_STEP: cheaper register allocation and no
 #: partial-redundancy elimination, which at -O2 take most of the compile (a quadruped's step of
 #: 27,000 statements: 36 s of CPU at -O2, 21 s with these)

@@ -83,6 +83,27 @@ def test_fused_samples_inside_a_call_equal_one_sample_per_call():
     _assert_close(*more)
 
 
+def test_fused_numbers_do_not_depend_on_what_is_recorded():
+    """A fused run recording one port or more gives the same numbers to the bit (a replay records
+    other ports than its exploration, and must equal it); taking its samples inside calls (chunk
+    400 instead of 20) moves them by rounding only (a chunk's start time is rounded anew)."""
+    phases = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0]], dtype=torch.float64)
+    circuit = massspring_circuit(PaperConfig(learning=torch.tensor([0.0, 1.0]), dt=0.02), initial_phase=phases)
+
+    def run(record, chunk):
+        sim = Simulator(circuit, 0.02, record=record, every=20, chunk=chunk, progress=False, compile="fused")
+        return sim.run(circuit.initial_state(2), 12.0)
+
+    few = run(["performance.E"], 20)
+    more = run(["performance.E", "plasticity.w", "phase.phi", "body.pos"], 20)
+    assert torch.equal(more.records["performance", "E"], few.records["performance", "E"])
+    for key in few.state.keys(True, True):
+        assert torch.equal(more.state[key], few.state[key]), key
+    inside = run(["performance.E"], 400)
+    torch.testing.assert_close(inside.records, few.records, rtol=0, atol=1e-12)
+    torch.testing.assert_close(inside.state, few.state, rtol=0, atol=1e-12)
+
+
 def test_fused_threads_split_the_systems_bit_for_bit():
     """Simulator(threads=k) splits the fused loop's systems over k threads (by default torch's
     intra-op threads): the same numbers to the bit as one thread (each system's arithmetic is its
