@@ -10,7 +10,7 @@ import pytest
 
 from neurobody.experiments.landscape import LandscapeSettings
 from neurobody.experiments.results import Result, strict_json, unsaved
-from neurobody.experiments.runs import Stepping
+from neurobody.experiments.runs import LOOP_CHUNK, Stepping
 
 
 @dataclass
@@ -72,5 +72,5 @@ def test_settings_refuse_bad_sizes():
         Stepping(chunk=0)
     assert Stepping(eager=True).options()["compile"] is False
     # the fused step by default; unrolled chunks are torch.compile'd
-    assert Stepping().options() == {"compile": "fused", "loop": True, "chunk": 1000, "progress": True}
+    assert Stepping().options() == {"compile": "fused", "loop": True, "chunk": LOOP_CHUNK, "progress": True}
     assert Stepping(unrolled=True).options()["compile"] == "cpp_wrapper"
