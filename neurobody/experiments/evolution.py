@@ -1,0 +1,760 @@
+"""An evolutionary baseline on the robots: CMA-ES tunes by hand-tunable parameters of the paper's
+architecture what the exploration (:mod:`neurobody.experiments.robots`) finds by itself, and the
+two searches are compared at equal simulated time (Shim & Husbands 2015, section 5: the process
+"is akin to evolutionary search").
+
+What CMA-ES tunes (:data:`MODES`), for a robot whose muscles come in antagonistic pairs (muscles
+``2i`` and ``2i + 1``, each pair's extensor in antiphase with its flexor, as :func:`pair_phases`
+sets the hand-set gaits):
+
+* ``"open_loop"``: the CPGs' phase offsets with the sensory loop cut (``hold_pattern = True``, the
+  mechanism of :func:`~neurobody.experiments.robots.calibrate`'s hand-set gait), so the pattern
+  is held for the whole episode: one phase per pair after the first (``pairs - 1`` numbers);
+* ``"closed_loop"``: the full architecture running (the CPGs entrained by their muscles, eq 4)
+  with its initial CPG phases (the same ``pairs - 1`` numbers) and the reflex weights a designer
+  would set, each pair's homosynaptic Ia and II weights of eq 17 (shared by flexor and
+  extensor, ``2 pairs`` numbers within :attr:`EvolutionSettings.weight_range`).
+
+Both hold mu at 0 and learn nothing (``fixed_mu = 0``, ``learning = 0``): each candidate is a fixed
+controller, evaluated for one episode of :attr:`EvolutionSettings.episode_periods` CPG periods.
+Its fitness is eqs (24)-(25)'s performance at steady state on the exploration's scale: ``E =
+speed_scale * |net centre-of-mass displacement| / time`` over the episode's second half, in whole
+periods (the speed over a window, as the low-passed ``v_bar`` of eq 24 is once a gait has
+settled), with the same ``speed_scale`` as the exploration, so E = 1 is the hand-set gait.
+
+Candidates are batch elements of one :class:`~neurobody.simulator.Simulator` run (one
+:class:`~bodies.mujoco_body.MujocoBody` batch): ``seeds`` independent CMA-ES runs share every
+generation's batch (``seeds x population`` elements). A seed's budget counts every episode it ran;
+:func:`evolution_study` compares the best-so-far E against that simulated time with the
+exploration's, for each system over its own simulated time: the best E reached, the time to reach
+each of :attr:`EvolutionSettings.thresholds`, and the number of distinct gaits found (the limb
+phase patterns of the candidates with E >= :attr:`EvolutionSettings.good`, or of the
+exploration's stable visits whose highest E is as high, clustered on the torus with
+:func:`~neurobody.analysis.phase_space.cluster_points`).
+
+The exploration side is a robot exploration's output folder (``summary.json`` and
+``exploration/records``, :func:`~neurobody.experiments.robots.explore_robot`'s), run by
+:func:`evolution_study` or loaded from a folder given to it (``ExplorationSource``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from ..analysis.landscape_learning import initial_state_with_weights
+from ..analysis.locomotion import limb_phases, limb_visits
+from ..analysis.phase_space import circular_mean, cluster_points
+from ..analysis.plotting_evolution import GaitPoints, SearchCurve, plot_search_comparison
+from ..architectures import paper_circuit
+from ..body import HeldBody
+from ..calibration import FreeParameter
+from ..simulator import Simulator
+from .results import Result, unsaved
+from .robots import _COMPILE, Robot, RobotExploration, RobotSettings, calibrate, explore_robot, robot_config
+from .runs import new_out_folder
+
+__all__ = [
+    "MODES",
+    "EpisodeEvaluator",
+    "EvolutionSearch",
+    "EvolutionSettings",
+    "EvolutionStudy",
+    "ExplorationSide",
+    "evolution_main",
+    "evolution_study",
+    "evolve",
+    "load_exploration",
+    "plot_evolution_figure",
+]
+
+#: What CMA-ES tunes (see the module docstring).
+MODES = ("open_loop", "closed_loop")
+#: Records of an episode (every ``every`` neural steps).
+EPISODE_KEYS = ("body.com_pos", "phase.phi")
+#: The CMA-ES coordinates of a phase are in periods (1 = 2 pi), so one step size fits phases and
+#: weights (a weight's coordinate is the unit interval of its range).
+_TURN = 2 * math.pi
+
+
+@dataclass(frozen=True)
+class EvolutionSettings:
+    """The sizes of the CMA-ES baseline.
+
+    Attributes:
+        seeds: independent CMA-ES runs (sharing each generation's batch).
+        seed: the first run's seed (run s uses seed + s: its random start and CMA-ES's sampling).
+        budget: simulated seconds per run, every episode counted (the last generation that would
+            exceed it is not run).
+        mode: one of :data:`MODES`.
+        episode_periods: an episode's length in CPG periods (its fitness is measured over the
+            second half, whole periods where it holds one).
+        population: candidates per generation (``None``: CMA-ES's ``4 + 3 ln d``).
+        sigma: CMA-ES's initial step (a quarter period of phase; a quarter of a weight's range).
+        weight_range: the bounds of the closed loop's reflex weights (the basic system's is 1).
+        thresholds: the performances whose first time of reach is reported.
+        good: candidates (and visits) at or above this E count as gaits.
+        gait_radius: gaits closer than this on the torus of limb phase differences (rad) are one.
+        verify_periods: the best candidate of each run is measured again over an episode this long.
+        tau: CPG time constant (s; ``None``: the robot's).
+        control_steps: neural steps of 0.01 s per control step.
+        every: record every this many neural steps (a multiple of control_steps).
+        speed_scale: E per m/s (``None``: the exploration's, or 1 / the hand-set gait's speed).
+        stepping: the neural steps, as :class:`~neurobody.experiments.robots.RobotSettings`'.
+    """
+
+    seeds: int = 8
+    seed: int = 0
+    budget: float = 1000.0
+    mode: str = "open_loop"
+    episode_periods: float = 8.0
+    population: int | None = None
+    sigma: float = 0.25
+    weight_range: tuple[float, float] = (-1.0, 3.0)
+    thresholds: tuple[float, ...] = (0.5, 0.8)
+    good: float = 0.5
+    gait_radius: float = 0.5
+    verify_periods: float = 12.0
+    tau: float | None = None
+    control_steps: int = 2
+    every: int = 10
+    speed_scale: float | None = None
+    stepping: str = "fused"
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.stepping not in _COMPILE:
+            raise ValueError(f"stepping must be one of {', '.join(_COMPILE)}, got {self.stepping!r}")
+        if self.seeds < 1:
+            raise ValueError(f"seeds must be >= 1, got {self.seeds}")
+        if self.population is not None and self.population < 2:
+            raise ValueError(f"population must be >= 2, got {self.population}")
+        for name in ("budget", "episode_periods", "sigma", "gait_radius", "verify_periods"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        low, high = self.weight_range
+        if not low < high:
+            raise ValueError(f"weight_range must be (low, high) with low < high, got {self.weight_range}")
+        if self.every % self.control_steps:
+            raise ValueError("every must be a multiple of control_steps")
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """The evaluation of a batch of candidates: E ``[B]`` (eqs 24-25 over the episode's second
+    half) and the limb phase differences ``[B, L - 1]`` (their circular mean there, rad)."""
+
+    e: Tensor
+    limbs: Tensor
+
+
+class EpisodeEvaluator:
+    """Evaluates ``batch`` fixed controllers on ``robot`` for one episode each, as the elements of
+    one simulator run (the body and the simulator are built once; every call resets the body).
+
+    Args:
+        robot: the robot.
+        batch: candidates per call.
+        mode: one of :data:`MODES`.
+        tau: the CPG time constant (s).
+        speed_scale: E per m/s.
+        periods: the episode's length in CPG periods.
+        control_steps, every, stepping: as :class:`EvolutionSettings`'.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        batch: int,
+        mode: str,
+        tau: float,
+        speed_scale: float,
+        periods: float,
+        control_steps: int = 2,
+        every: int = 10,
+        stepping: str = "fused",
+    ) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self.robot, self.batch, self.mode = robot, int(batch), mode
+        self.body = robot.make_body(self.batch)
+        if self.body.n_muscles % 2:
+            raise ValueError(f"{robot.name}: the muscles must come in antagonistic pairs, got {self.body.n_muscles}")
+        self.n = self.body.n_muscles
+        self.config = robot_config(
+            tau, fixed_mu=0.0, learning=0.0, hold_pattern=mode == "open_loop", speed_scale=speed_scale
+        )
+        self.speed_scale = float(speed_scale)
+        interval = self.config.dt * every
+        self.duration = round(periods * self.config.period / interval) * interval
+        if self.duration <= 0:
+            raise ValueError(f"an episode of {periods} periods is shorter than one record interval")
+        # whole periods, so that the sway within a stroke does not bias the speed
+        window = math.floor(periods / 2) * self.config.period if periods >= 2 else self.duration / 2
+        self.window = max(1, round(window / interval)) * interval
+        circuit = self._circuit(torch.zeros(self.batch, self.n, dtype=torch.float64))
+        self.sim = Simulator(
+            circuit,
+            self.config.dt,
+            record=EPISODE_KEYS,
+            every=every,
+            control_steps=control_steps,
+            body=self.body,
+            compile=_COMPILE[stepping],
+            progress=False,
+        )
+
+    def _circuit(self, phases: Tensor):
+        return paper_circuit(HeldBody.like(self.body), self.config, initial_phase=phases)
+
+    def __call__(self, phases: Tensor, weights: Tensor | None = None) -> Episodes:
+        """E and limb phases of the controllers with CPG phases ``phases [B, n]`` (rad) and, in
+        the closed loop, reflex weights ``weights [B, n, 2n]`` (``None``: the homosynaptic ones)."""
+        phases = torch.as_tensor(phases, dtype=torch.float64)
+        if phases.shape != (self.batch, self.n):
+            raise ValueError(f"phases must be [{self.batch}, {self.n}], got {tuple(phases.shape)}")
+        if weights is not None and self.mode == "open_loop":
+            raise ValueError("the open loop cuts the sensory loop: reflex weights are not tuned there")
+        self.body.reset()
+        circuit = self._circuit(phases)
+        state = circuit.initial_state(self.batch) if weights is None else initial_state_with_weights(circuit, weights)
+        run = self.sim.run(state, self.duration, progress=False)
+        t = run.records["time"][0]
+        late = t >= t[-1] - self.window - 1e-9
+        com = run.records["body", "com_pos"][:, late, :2]
+        span = float(t[late][-1] - t[late][0])
+        e = self.speed_scale * torch.linalg.vector_norm(com[:, -1] - com[:, 0], dim=-1) / span
+        limbs = circular_mean(limb_phases(run.records["phase", "phi"][:, late], self.robot.limb_muscles), dim=1)
+        return Episodes(e=e, limbs=limbs)
+
+    def close(self) -> None:
+        self.body.close()
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How a CMA-ES vector maps to a controller: ``pairs - 1`` relative pair phases (in periods)
+    and, in the closed loop, each pair's Ia and II weights (the unit interval of their range)."""
+
+    pairs: int
+    mode: str
+    weights: tuple[FreeParameter, ...]
+
+    @classmethod
+    def of(cls, n_muscles: int, mode: str, weight_range: tuple[float, float]) -> _Layout:
+        pairs = n_muscles // 2
+        names = [f"pair {i} {kind}" for i in range(pairs) for kind in ("Ia", "II")] if mode == "closed_loop" else []
+        low, high = weight_range
+        return cls(pairs, mode, tuple(FreeParameter(k, low, high, start=min(max(1.0, low), high)) for k in names))
+
+    @property
+    def dims(self) -> int:
+        return self.pairs - 1 + len(self.weights)
+
+    def start(self, generator: np.random.Generator) -> np.ndarray:
+        """A run's start: random phases (as the exploration's random initial phases), the
+        weights at their start (the basic system's)."""
+        unit = [(p.initial - p.low) / (p.high - p.low) for p in self.weights]
+        return np.concatenate([generator.uniform(-0.5, 0.5, self.pairs - 1), unit])
+
+    def bounds(self) -> np.ndarray:
+        phases = np.tile([-np.inf, np.inf], (self.pairs - 1, 1))
+        return np.vstack([phases, np.tile([0.0, 1.0], (len(self.weights), 1))])
+
+    def phases(self, x: np.ndarray) -> Tensor:
+        """CPG phases ``[P, n]``: pair 0 at 0, pair i at ``2 pi x_i``, each extensor in antiphase."""
+        pair = np.concatenate([np.zeros((len(x), 1)), _TURN * x[:, : self.pairs - 1]], axis=1)
+        flexor = torch.as_tensor(pair, dtype=torch.float64)
+        return torch.stack([flexor, flexor + math.pi], dim=-1).reshape(len(x), 2 * self.pairs)
+
+    def reflex_weights(self, x: np.ndarray) -> Tensor | None:
+        """Reflex weights ``[P, n, 2n]``: muscle m's own Ia (afferent 2m) and II (2m + 1) weights
+        of its pair, every other weight 0 (eq 17's homosynaptic layout, section 4.2)."""
+        if not self.weights:
+            return None
+        low = np.array([p.low for p in self.weights])
+        high = np.array([p.high for p in self.weights])
+        gains = torch.as_tensor(low + np.clip(x[:, self.pairs - 1 :], 0, 1) * (high - low), dtype=torch.float64)
+        n = 2 * self.pairs
+        w = torch.zeros(len(x), n, 2 * n, dtype=torch.float64)
+        for m in range(n):
+            w[:, m, 2 * m] = gains[:, 2 * (m // 2)]
+            w[:, m, 2 * m + 1] = gains[:, 2 * (m // 2) + 1]
+        return w
+
+    def describe(self, x: np.ndarray) -> dict[str, Any]:
+        """A candidate in words: its pair phases (rad, wrapped) and weights by name."""
+        phases = self.phases(x[None])[0, ::2]
+        out: dict[str, Any] = {"pair_phases_rad": [float(math.remainder(p, _TURN)) for p in phases]}
+        w = self.reflex_weights(x[None])
+        if w is not None:
+            gains = [float(w[0, 2 * i, 4 * i + k]) for i in range(self.pairs) for k in (0, 1)]
+            out["reflex_weights"] = dict(zip((p.name for p in self.weights), gains, strict=True))
+        return out
+
+
+@dataclass
+class EvolutionSearch:
+    """Every episode of :func:`evolve`, in the order each run asked for its candidates.
+
+    Attributes:
+        e: the fitness of each run's episodes ``[S, G * P]``.
+        limbs: their limb phase differences ``[S, G * P, L - 1]`` (rad).
+        vectors: their CMA-ES vectors ``[S, G * P, d]``.
+        episode_s: an episode's simulated seconds.
+        population: candidates per generation ``P``; ``generations`` ``G``.
+        best: each run's best candidate in words (:meth:`_Layout.describe`) with its E.
+        verified_e: each run's best candidate measured again over ``verify_periods`` periods.
+        wall_s: wall-clock seconds of the search.
+    """
+
+    e: np.ndarray
+    limbs: np.ndarray
+    vectors: np.ndarray
+    episode_s: float
+    population: int
+    generations: int
+    best: list[dict[str, Any]]
+    verified_e: list[float]
+    wall_s: float
+
+    @property
+    def times(self) -> np.ndarray:
+        """The simulated time each episode ends at, its run's episodes counted one after another."""
+        return self.episode_s * np.arange(1, self.e.shape[1] + 1)
+
+
+def _cma(layout: _Layout, settings: EvolutionSettings, run: int):
+    from cmaes import CMA
+
+    start = layout.start(np.random.default_rng(settings.seed + run))
+    bounds = layout.bounds()
+    # cmaes needs two dimensions; a one-number search carries a dummy coordinate
+    if layout.dims == 1:
+        start, bounds = np.append(start, 0.5), np.vstack([bounds, [0.0, 1.0]])
+    return CMA(
+        mean=start, sigma=settings.sigma, bounds=bounds, seed=settings.seed + run, population_size=settings.population
+    )
+
+
+def evolve(robot: Robot, settings: EvolutionSettings, speed_scale: float, progress: bool = True) -> EvolutionSearch:
+    """``settings.seeds`` CMA-ES runs on ``robot``, each maximising the episode E of
+    :class:`EpisodeEvaluator` within ``settings.budget`` simulated seconds; every generation of
+    every run is one batch."""
+    s = settings
+    started = time.perf_counter()
+    tau = s.tau if s.tau is not None else robot.tau
+    n = len(robot.gait_phases)
+    layout = _Layout.of(n, s.mode, s.weight_range)
+    if layout.pairs < 2:
+        raise ValueError(f"{robot.name}: CMA-ES needs at least two muscle pairs, got {layout.pairs}")
+    runs = [_cma(layout, s, r) for r in range(s.seeds)]
+    population = runs[0].population_size
+    period = robot_config(tau).period
+    evaluator = EpisodeEvaluator(
+        robot, s.seeds * population, s.mode, tau, speed_scale, s.episode_periods, s.control_steps, s.every, s.stepping
+    )
+    generations = int(s.budget // (population * evaluator.duration))
+    if generations < 1:
+        evaluator.close()
+        raise ValueError(
+            f"a budget of {s.budget} s holds no generation of {population} episodes of {evaluator.duration:g} s"
+            f" ({s.episode_periods} periods of {period:.3g} s): raise budget or lower population / episode_periods"
+        )
+    e, limbs, vectors = [], [], []
+    for g in range(generations):
+        asks = np.array([[opt.ask() for _ in range(population)] for opt in runs])
+        x = asks[..., : layout.dims].reshape(-1, layout.dims)
+        out = evaluator(layout.phases(x), layout.reflex_weights(x))
+        fitness = torch.nan_to_num(out.e, nan=-math.inf).reshape(s.seeds, population).numpy()
+        for opt, a, f in zip(runs, asks, fitness, strict=True):
+            # cmaes minimises; a failed episode (NaN) is the worst, not an optimum
+            opt.tell([(xi, -float(fi) if math.isfinite(fi) else 1e30) for xi, fi in zip(a, f, strict=True)])
+        e.append(out.e.reshape(s.seeds, population).numpy())
+        limbs.append(out.limbs.reshape(s.seeds, population, -1).numpy())
+        vectors.append(asks[..., : layout.dims])
+        if progress:
+            print(f"{robot.name} CMA-ES generation {g + 1}/{generations}: best E so far {np.nanmax(np.stack(e)):.3f}")
+    evaluator.close()
+    e_all, limbs_all, vectors_all = (np.concatenate(v, axis=1) for v in (e, limbs, vectors))
+    top = np.nanargmax(e_all, axis=1)
+    best_x = vectors_all[np.arange(s.seeds), top]
+    verifier = EpisodeEvaluator(
+        robot, s.seeds, s.mode, tau, speed_scale, s.verify_periods, s.control_steps, s.every, s.stepping
+    )
+    verified = verifier(layout.phases(best_x), layout.reflex_weights(best_x)).e.tolist()
+    verifier.close()
+    best = [
+        {"E": float(e_all[r, top[r]]), "episode": int(top[r]), **layout.describe(best_x[r])} for r in range(s.seeds)
+    ]
+    return EvolutionSearch(
+        e=e_all,
+        limbs=limbs_all,
+        vectors=vectors_all,
+        episode_s=evaluator.duration,
+        population=population,
+        generations=generations,
+        best=best,
+        verified_e=verified,
+        wall_s=time.perf_counter() - started,
+    )
+
+
+# -- the exploration's side ------------------------------------------------------------------------
+@dataclass
+class ExplorationSide:
+    """A robot exploration loaded from its output folder: its summary and records."""
+
+    folder: Path
+    summary: RobotExploration
+    records: TensorDict
+
+    def members(self, kind: str) -> list[int]:
+        """The batch indices of ``"basic"`` or ``"learning"`` systems (basic first, as in robots)."""
+        half = len(self.summary.seeds["basic"])
+        return list(range(half)) if kind == "basic" else list(range(half, half + len(self.summary.seeds["learning"])))
+
+
+def load_exploration(folder: str | Path) -> ExplorationSide:
+    """The robot exploration saved in ``folder`` (its ``summary.json`` and ``exploration/records``)."""
+    folder = Path(folder)
+    summary, records = folder / "summary.json", folder / "exploration" / "records"
+    for p in (summary, records):
+        if not p.exists():
+            raise FileNotFoundError(f"{folder} is not a robot exploration's output folder: {p} is missing")
+    return ExplorationSide(folder, RobotExploration.load(summary), TensorDict.load_memmap(str(records)))
+
+
+def _exploration_best(side: ExplorationSide, robot: Robot, in_visits: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Each system's performance at its sample times ``[B, T]``, only inside its stable visits of at
+    least one period (``in_visits``, else everywhere; elsewhere -inf), and the times ``[T]``."""
+    r = side.records
+    t = r["time"][0].numpy()
+    e = r["performance", "E"][..., 0].numpy().copy()
+    if in_visits:
+        limbs = limb_phases(r["phase", "phi"], robot.limb_muscles)
+        keep = np.zeros_like(e, dtype=bool)
+        for b in range(e.shape[0]):
+            for v in limb_visits(r["time"][b], r["controller", "mu"][b], r["performance", "E"][b], limbs[b]):
+                if v.duration >= side.summary.period_T_s:
+                    keep[b, v.start_index : v.stop_index] = True
+        e[~keep] = -np.inf
+    return e, t
+
+
+def _exploration_gaits(side: ExplorationSide, robot: Robot, good: float) -> list[tuple[int, tuple[float, ...], float]]:
+    """The stable visits (at least one period) whose highest E is at least ``good``: (system,
+    the visit's mean limb phase differences, its highest E)."""
+    r = side.records
+    limbs = limb_phases(r["phase", "phi"], robot.limb_muscles)
+    out = []
+    for b in range(r.batch_size[0]):
+        for v in limb_visits(r["time"][b], r["controller", "mu"][b], r["performance", "E"][b], limbs[b], system=b):
+            if v.duration >= side.summary.period_T_s and v.max_e >= good:
+                out.append((b, v.phi, v.max_e))
+    return out
+
+
+# -- the comparison --------------------------------------------------------------------------------
+def _first_reach(times: np.ndarray, values: np.ndarray, threshold: float) -> float | None:
+    hit = np.flatnonzero(values >= threshold)
+    return float(times[hit[0]]) if len(hit) else None
+
+
+def _gait_count(points: Sequence[Sequence[float]], radius: float) -> tuple[int, list[dict]]:
+    if not len(points):
+        return 0, []
+    clusters = cluster_points(torch.as_tensor(np.asarray(points), dtype=torch.float64), radius)
+    return len(clusters), [{"center": c["center"], "count": c["count"]} for c in clusters]
+
+
+def _search_summary(
+    per_run_times: list[np.ndarray],
+    per_run_values: list[np.ndarray],
+    gaits: list[tuple[int, Sequence[float]]],
+    runs: int,
+    settings: EvolutionSettings,
+) -> dict[str, Any]:
+    """The best E, the time to reach each threshold, and the gaits of one search's runs."""
+    best = [float(np.max(v)) if len(v) and np.isfinite(np.max(v)) else None for v in per_run_values]
+    reach = {}
+    for th in settings.thresholds:
+        times = [_first_reach(t, v, th) for t, v in zip(per_run_times, per_run_values, strict=True)]
+        done = sorted(x for x in times if x is not None)
+        reach[f"{th:g}"] = {
+            "times_s": times,
+            "reached": len(done),
+            # the median over all runs, a run that never reached counting as later than any
+            "median_s": float(np.median(done)) if len(done) > runs / 2 else None,
+        }
+    count, clusters = _gait_count([p for _, p in gaits], settings.gait_radius)
+    per_run = [_gait_count([p for r, p in gaits if r == k], settings.gait_radius)[0] for k in range(runs)]
+    finite = [b for b in best if b is not None]
+    return {
+        "runs": runs,
+        "best_E": best,
+        "best_E_median": float(np.median(finite)) if finite else None,
+        "best_E_max": max(finite) if finite else None,
+        "time_to_reach": reach,
+        "gaits": {"distinct": count, "per_run": per_run, "candidates": len(gaits), "clusters": clusters},
+    }
+
+
+@dataclass
+class EvolutionStudy(Result):
+    """The CMA-ES baseline against the exploration (``summary.json`` of the evolve recipes).
+
+    ``cma_es``, ``exploration_basic`` and ``exploration_learning`` (and the ``_any_time`` variants,
+    which count the exploration's E outside its stable visits too) each hold, per run (a CMA-ES
+    seed, an exploring system): the best E within the budget, the simulated time to reach each
+    threshold (``None``: not reached), and the distinct gaits. ``figures`` (not saved) holds the
+    curves :func:`plot_evolution_figure` draws."""
+
+    robot: str
+    mode: str
+    budget_s: float
+    episode_s: float
+    episodes_per_run: int
+    population: int
+    generations: int
+    dims: int
+    speed_scale: float
+    tau: float
+    period_T_s: float
+    exploration_folder: str
+    exploration_ran_here: bool
+    exploration_simulated_time_s: float
+    cma_es: dict[str, Any]
+    cma_es_best: list[dict[str, Any]]
+    cma_es_best_verified_E: list[float]
+    exploration_basic: dict[str, Any]
+    exploration_learning: dict[str, Any]
+    exploration_basic_any_time: dict[str, Any]
+    exploration_learning_any_time: dict[str, Any]
+    cma_es_wall_s: float
+    exploration_wall_s: float | None
+    settings: dict[str, Any]
+    figures: dict[str, Any] | None = unsaved()
+
+
+def evolution_study(
+    robot: Robot,
+    settings: EvolutionSettings,
+    out: Path,
+    exploration: str | Path | RobotSettings,
+    progress: bool = True,
+) -> EvolutionStudy:
+    """CMA-ES on ``robot`` against its exploration at equal simulated time.
+
+    Args:
+        robot: the robot.
+        settings: the CMA-ES sizes.
+        out: the output folder (an exploration run here goes to ``out / "exploration"``).
+        exploration: a robot exploration's output folder to load, or the
+            :class:`~neurobody.experiments.robots.RobotSettings` of one to run first (its tau,
+            control steps and speed scale are the CMA-ES's then).
+        progress: print each generation.
+    """
+    s, out = settings, Path(out)
+    exploration_wall = None
+    if isinstance(exploration, RobotSettings):
+        tau = s.tau if s.tau is not None else robot.tau
+        scale = s.speed_scale or 1.0 / calibrate(robot, tau, s.control_steps)["speed_m_per_s"]
+        started = time.perf_counter()
+        folder = out / "exploration"
+        ran = explore_robot(
+            robot,
+            RobotSettings(
+                **(asdict(exploration) | {"tau": tau, "control_steps": s.control_steps, "speed_scale": scale})
+            ),
+            folder,
+        )
+        ran.save(folder / "summary.json")
+        exploration_wall = time.perf_counter() - started
+    else:
+        folder = Path(exploration)
+    side = load_exploration(folder)
+    ex = side.summary
+    if s.tau is not None and not math.isclose(s.tau, ex.tau):
+        raise ValueError(f"settings.tau {s.tau} differs from the exploration's {ex.tau}: the searches must share it")
+    if not math.isclose(ex.control_step_s, ex.dt * s.control_steps):
+        raise ValueError(
+            f"settings.control_steps {s.control_steps} gives a control step of {ex.dt * s.control_steps:g} s, the"
+            f" exploration's is {ex.control_step_s:g} s: the searches must share it"
+        )
+    scale = s.speed_scale or ex.speed_scale
+    search = evolve(robot, EvolutionSettings(**(asdict(s) | {"tau": ex.tau})), scale, progress)
+    runs = s.seeds
+    cma_times = [search.times] * runs
+    cma_best = [np.maximum.accumulate(np.nan_to_num(v, nan=-np.inf)) for v in search.e]
+    cma_gaits = [(r, tuple(search.limbs[r, k])) for r in range(runs) for k in np.flatnonzero(search.e[r] >= s.good)]
+    cma = _search_summary(cma_times, cma_best, cma_gaits, runs, s)
+
+    gaits = _exploration_gaits(side, robot, s.good)
+    kinds: dict[str, dict[str, Any]] = {}
+    curves_of: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for in_visits in (True, False):
+        e, t = _exploration_best(side, robot, in_visits)
+        keep = t <= s.budget + 1e-9
+        for kind in ("basic", "learning"):
+            members = side.members(kind)
+            best = [np.maximum.accumulate(e[b, keep]) for b in members]
+            mine = [(members.index(b), p) for b, p, _ in gaits if b in members]
+            key = kind if in_visits else f"{kind}_any_time"
+            kinds[key] = _search_summary([t[keep]] * len(members), best, mine, len(members), s)
+            curves_of[key] = (t[keep], np.stack(best))
+    figures = {
+        "robot": robot.name,
+        "mode": s.mode,
+        "budget": s.budget,
+        "thresholds": s.thresholds,
+        "cma": (search.times, np.stack(cma_best)),
+        "exploration": curves_of,
+        "cma_gaits": (search.limbs[search.e >= s.good], search.e[search.e >= s.good]),
+        "exploration_gaits": (np.array([p for _, p, _ in gaits]), np.array([m for *_, m in gaits])),
+        "limb_names": robot.limb_names,
+    }
+    return EvolutionStudy(
+        robot=robot.name,
+        mode=s.mode,
+        budget_s=s.budget,
+        episode_s=search.episode_s,
+        episodes_per_run=int(search.e.shape[1]),
+        population=search.population,
+        generations=search.generations,
+        dims=_Layout.of(len(robot.gait_phases), s.mode, s.weight_range).dims,
+        speed_scale=scale,
+        tau=ex.tau,
+        period_T_s=ex.period_T_s,
+        exploration_folder=str(folder),
+        exploration_ran_here=exploration_wall is not None,
+        exploration_simulated_time_s=ex.simulated_time_s,
+        cma_es=cma,
+        cma_es_best=search.best,
+        cma_es_best_verified_E=search.verified_e,
+        exploration_basic=kinds["basic"],
+        exploration_learning=kinds["learning"],
+        exploration_basic_any_time=kinds["basic_any_time"],
+        exploration_learning_any_time=kinds["learning_any_time"],
+        cma_es_wall_s=search.wall_s,
+        exploration_wall_s=exploration_wall,
+        settings=asdict(s),
+        figures=figures,
+    )
+
+
+def plot_evolution_figure(result: EvolutionStudy, path: str | Path) -> None:
+    """The comparison figure of an :func:`evolution_study` computed in this process."""
+    if result.figures is None:
+        raise ValueError("a loaded EvolutionStudy holds no curves: plot one computed in this process")
+    f = result.figures
+    ex = f["exploration"]
+    curves = [
+        SearchCurve(f"CMA-ES ({f['mode'].replace('_', ' ')}), {result.cma_es['runs']} seeds", *f["cma"], "tab:green"),
+        SearchCurve(f"exploration, basic ({result.exploration_basic['runs']})", *ex["basic"], "tab:blue"),
+        SearchCurve(f"exploration, learning ({result.exploration_learning['runs']})", *ex["learning"], "tab:red"),
+        SearchCurve("basic, E at any time", *ex["basic_any_time"], "tab:blue", dotted=True),
+        SearchCurve("learning, E at any time", *ex["learning_any_time"], "tab:red", dotted=True),
+    ]
+    gaits = [
+        GaitPoints("CMA-ES", *f["cma_gaits"], "tab:green"),
+        GaitPoints("exploration", *f["exploration_gaits"], "k"),
+    ]
+    title = (
+        f"{f['robot']}: CMA-ES ({result.dims} numbers, episodes of {result.episode_s:g} s) against the exploration"
+        f" at equal simulated time; E = 1: the hand-set gait"
+    )
+    plot_search_comparison(curves, gaits, f["budget"], f["thresholds"], f["limb_names"], path, title=title)
+
+
+# -- the command line ------------------------------------------------------------------------------
+def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, EvolutionSettings, str | RobotSettings]:
+    d, r = EvolutionSettings(), RobotSettings()
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_evolve"), help="output folder (new)")
+    p.add_argument("--mode", choices=MODES, default=d.mode, help="what CMA-ES tunes (module docstring)")
+    p.add_argument("--seeds", type=int, default=d.seeds, help="CMA-ES runs (sharing each generation's batch)")
+    p.add_argument("--seed", type=int, default=d.seed, help="the first run's seed (run s uses seed + s)")
+    p.add_argument("--budget", type=float, default=None, help="simulated s per CMA-ES run (default: the exploration's)")
+    p.add_argument("--episode-periods", type=float, default=d.episode_periods, help="an episode's CPG periods")
+    p.add_argument("--population", type=int, default=None, help="candidates per generation (default 4 + 3 ln d)")
+    p.add_argument("--sigma", type=float, default=d.sigma, help="CMA-ES's initial step (a fraction of a period)")
+    p.add_argument("--weight-range", type=float, nargs=2, default=d.weight_range, help="closed loop's weight bounds")
+    p.add_argument("--good", type=float, default=d.good, help="candidates and visits at or above this E are gaits")
+    p.add_argument("--gait-radius", type=float, default=d.gait_radius, help="gaits closer than this (rad) are one")
+    p.add_argument("--verify-periods", type=float, default=d.verify_periods, help="re-measure each run's best")
+    p.add_argument("--speed-scale", type=float, default=None, help="E per m/s (default: the exploration's)")
+    p.add_argument("--stepping", choices=list(_COMPILE), default=d.stepping, help="the neural steps (robots')")
+    g = p.add_argument_group("the exploration: loaded from --exploration, else run first into OUT/exploration")
+    g.add_argument("--exploration", type=Path, default=None, help="a robot exploration's output folder to load")
+    g.add_argument("--exploration-seeds", type=int, default=16, help="systems: half basic, half learning")
+    g.add_argument("--exploration-duration", type=float, default=None, help="its simulated s (default: --budget)")
+    g.add_argument("--checkpoint", type=float, default=r.checkpoint, help="seconds between its replay checkpoints")
+    g.add_argument("--window", type=float, default=r.window, help="seconds of each replayed behaviour")
+    args = p.parse_args(argv)
+    if args.exploration is None and args.budget is None and args.exploration_duration is None:
+        p.error("give --budget (or --exploration-duration), or --exploration to load one")
+    try:
+        if args.exploration is not None:
+            budget = args.budget or load_exploration(args.exploration).summary.simulated_time_s
+            exploration: str | RobotSettings = str(args.exploration)
+        else:
+            budget = args.budget or args.exploration_duration
+            exploration = RobotSettings(
+                seeds=args.exploration_seeds,
+                duration=args.exploration_duration or budget,
+                seed=args.seed,
+                checkpoint=args.checkpoint,
+                window=args.window,
+                video=False,
+                stepping=args.stepping,
+            )
+        settings = EvolutionSettings(
+            seeds=args.seeds,
+            seed=args.seed,
+            budget=budget,
+            mode=args.mode,
+            episode_periods=args.episode_periods,
+            population=args.population,
+            sigma=args.sigma,
+            weight_range=tuple(args.weight_range),
+            good=args.good,
+            gait_radius=args.gait_radius,
+            verify_periods=args.verify_periods,
+            speed_scale=args.speed_scale,
+            stepping=args.stepping,
+        )
+    except (ValueError, FileNotFoundError) as err:
+        p.error(str(err))
+    return args.out, settings, exploration
+
+
+def evolution_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
+    """An evolve recipe: parse ``argv``, run :func:`evolution_study` into a new ``--out``, draw
+    ``evolution.png``, save ``summary.json``; returns the summary."""
+    out, settings, exploration = _parse(robot, argv, doc or __doc__)
+    new_out_folder(out)
+    # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
+    torch.set_num_threads(1)
+    result = evolution_study(robot, settings, out, exploration)
+    plot_evolution_figure(result, out / "evolution.png")
+    result.save(out / "summary.json")
+    c, b, lr = result.cma_es, result.exploration_basic, result.exploration_learning
+    print(
+        f"{robot.name}: CMA-ES ({settings.mode}, {settings.seeds} runs x {result.budget_s:g} s) best E median"
+        f" {c['best_E_median']}, exploration in stable visits: basic {b['best_E_median']}, learning"
+        f" {lr['best_E_median']}; distinct gaits (E >= {settings.good:g}): CMA-ES {c['gaits']['distinct']}, basic"
+        f" {b['gaits']['distinct']}, learning {lr['gaits']['distinct']}; wrote {out}"
+    )
+    return result.to_json()

@@ -1,0 +1,174 @@
+"""The CMA-ES baseline (neurobody.experiments.evolution) on a toy body whose best phase pattern is
+known, candidate batching, bad input, and the evolve recipes end to end at a tiny size."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from neurobody.analysis.phase_space import torus_distance
+from neurobody.analysis.plotting_evolution import best_so_far_on_grid
+from neurobody.body import ExternalBody
+from neurobody.experiments.evolution import (
+    EpisodeEvaluator,
+    EvolutionSettings,
+    EvolutionStudy,
+    _Layout,
+    evolve,
+    load_exploration,
+)
+from neurobody.experiments.robots import Robot, pair_phases
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+TAU = 0.05  # T = 0.41 s: an episode is a few hundred steps
+
+
+class ToyLimbs(ExternalBody):
+    """Three limbs (six muscles) that push the body along x at the speed ``(u_0 + u_2 + u_4)^2``
+    of their flexors' activations ``u = tanh(command)``: its mean over a period is largest when
+    the three flexors are in phase (the autocovariance of a periodic signal peaks at lag 0), so
+    the best limb phase differences are (0, 0). Each muscle's length follows its activation."""
+
+    n_muscles, com_dim = 6, 3
+
+    def __init__(self, batch: int) -> None:
+        self.batch_size = batch
+        self.reset()
+
+    def reset(self) -> None:
+        self.u = torch.zeros(self.batch_size, self.n_muscles, dtype=torch.float64)
+        self.v = torch.zeros_like(self.u)
+        self.pos = torch.zeros(self.batch_size, 3, dtype=torch.float64)
+        self.vel = torch.zeros_like(self.pos)
+
+    def observe(self) -> dict[str, torch.Tensor]:
+        return {
+            "length": 1.0 + 0.1 * self.u,
+            "velocity": self.v,
+            "ib": 0.1 * self.u,
+            "com_pos": self.pos.clone(),
+            "com_vel": self.vel.clone(),
+        }
+
+    def advance(self, command: torch.Tensor, duration: float) -> None:
+        u = torch.tanh(command.to(torch.float64))
+        self.v, self.u = 0.1 * (u - self.u) / duration, u
+        self.vel = torch.zeros_like(self.pos)
+        self.vel[:, 0] = (u[:, 0] + u[:, 2] + u[:, 4]) ** 2
+        self.pos = self.pos + self.vel * duration
+
+    def close(self) -> None:
+        pass
+
+
+TOY = Robot(
+    name="toy",
+    make_body=ToyLimbs,
+    limb_names=("limb 1", "limb 2", "limb 3"),
+    limb_muscles=(0, 2, 4),
+    gait_phases=pair_phases((0.0, 0.0, 0.0)),
+    gait="all limbs in phase",
+    sites=(),
+    second_joints=(),
+    camera="",
+    tau=TAU,
+    snapshot_figure="",
+)
+
+
+def _toy(batch: int, mode: str = "open_loop", periods: float = 3.0) -> EpisodeEvaluator:
+    return EpisodeEvaluator(TOY, batch, mode, TAU, 1.0, periods, stepping="eager")
+
+
+def test_cma_es_finds_the_toy_bodys_best_phase_pattern():
+    settings = EvolutionSettings(seeds=2, budget=58, episode_periods=3, population=6, tau=TAU, stepping="eager")
+    search = evolve(TOY, settings, 1.0, progress=False)
+    assert search.e.shape == (2, 48) and search.generations == 8
+    optimum = _toy(1)(torch.tensor([pair_phases((0.0, 0.0, 0.0))], dtype=torch.float64)).e[0]
+    for r in range(2):
+        found = torch.tensor(search.best[r]["pair_phases_rad"][1:])  # limbs 2 and 3 against limb 1
+        assert float(torus_distance(found, torch.zeros(2))) < 0.5, search.best[r]
+        assert search.best[r]["E"] > 0.97 * float(optimum)
+        # the random start is worse than what was found
+        assert search.e[r, 0] < search.best[r]["E"]
+    assert search.verified_e[0] == pytest.approx(float(optimum), rel=0.05)
+
+
+@pytest.mark.parametrize("mode", ["open_loop", "closed_loop"])
+def test_candidates_in_one_batch_equal_one_by_one(mode):
+    layout = _Layout.of(6, mode, (-1.0, 3.0))
+    x = np.random.default_rng(1).uniform(-0.4, 0.9, (3, layout.dims))
+    phases, weights = layout.phases(x), layout.reflex_weights(x)
+    together = _toy(3, mode)(phases, weights)
+    single = _toy(1, mode)
+    for b in range(3):
+        alone = single(phases[b : b + 1], None if weights is None else weights[b : b + 1])
+        assert float(alone.e[0]) == pytest.approx(float(together.e[b]), rel=1e-12, abs=1e-12)
+        assert torch.allclose(alone.limbs[0], together.limbs[b], atol=1e-12)
+    assert len(set(together.e.tolist())) == 3
+
+
+def test_layout_maps_vectors_to_antiphase_pairs_and_homosynaptic_weights():
+    layout = _Layout.of(6, "closed_loop", (-1.0, 3.0))
+    assert layout.dims == 2 + 6
+    x = np.array([[0.25, -0.5] + [0.5] * 6])
+    phases = layout.phases(x)[0]
+    assert torch.allclose(phases, torch.tensor(pair_phases((0.0, math.pi / 2, -math.pi)), dtype=torch.float64))
+    w = layout.reflex_weights(x)[0]
+    assert torch.equal(w != 0, torch.arange(12).div(2, rounding_mode="floor") == torch.arange(6)[:, None])
+    assert torch.all(w[w != 0] == 1.0)  # the middle of (-1, 3)
+    assert _Layout.of(6, "open_loop", (-1.0, 3.0)).reflex_weights(x[:, :2]) is None
+
+
+def test_best_so_far_on_a_grid_holds_each_value_from_its_time_on():
+    got = best_so_far_on_grid(np.array([1.0, 2.0]), np.array([[0.3, 0.5]]), np.array([0.5, 1.0, 1.5, 2.0, 9.0]))
+    assert np.isnan(got[0, 0]) and got[0, 1:].tolist() == [0.3, 0.3, 0.5, 0.5]
+
+
+def test_bad_input_is_refused_with_its_name():
+    with pytest.raises(ValueError, match="mode"):
+        EvolutionSettings(mode="closed")
+    with pytest.raises(ValueError, match="budget"):
+        EvolutionSettings(budget=0)
+    with pytest.raises(ValueError, match="weight_range"):
+        EvolutionSettings(weight_range=(2.0, 1.0))
+    with pytest.raises(ValueError, match="population"):
+        EvolutionSettings(population=1)
+    with pytest.raises(ValueError, match="stepping"):
+        EvolutionSettings(stepping="fast")
+    with pytest.raises(ValueError, match="holds no generation"):
+        evolve(TOY, EvolutionSettings(budget=1.0, stepping="eager", tau=TAU), 1.0, progress=False)
+    evaluator = _toy(2)
+    with pytest.raises(ValueError, match="phases must be"):
+        evaluator(torch.zeros(3, 6))
+    with pytest.raises(ValueError, match="reflex weights are not tuned"):
+        evaluator(torch.zeros(2, 6), torch.zeros(2, 6, 12))
+    with pytest.raises(FileNotFoundError, match="summary.json is missing"):
+        load_exploration(RECIPES)
+
+
+@pytest.mark.parametrize("recipe", ["quadruped_evolve", "swimmer_evolve"])
+def test_evolve_recipe_end_to_end(recipe, tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+    module = importlib.import_module(recipe)
+    out = tmp_path / recipe
+    args = ["--out", str(out), "--seeds", "2", "--budget", "8", "--episode-periods", "1", "--population", "4"]
+    args += ["--exploration-seeds", "2", "--speed-scale", "10", "--stepping", "eager", "--verify-periods", "1"]
+    args += ["--window", "1", "--checkpoint", "1"]
+    summary = module.main(args)
+    assert (out / "evolution.png").stat().st_size > 1000
+    assert (out / "exploration" / "summary.json").exists()
+    saved = json.loads((out / "summary.json").read_text())
+    assert EvolutionStudy.load(out / "summary.json").to_json() == saved == summary
+    assert saved["exploration_ran_here"] and saved["exploration_simulated_time_s"] == pytest.approx(8.0)
+    assert saved["generations"] * saved["population"] * saved["episode_s"] <= 8.0
+    assert len(saved["cma_es"]["best_E"]) == 2 and len(saved["exploration_learning"]["best_E"]) == 1
+    again = tmp_path / "again"
+    loaded = module.main(["--out", str(again), "--exploration", str(out / "exploration")] + args[2:])
+    assert not loaded["exploration_ran_here"] and loaded["cma_es"] == saved["cma_es"]
