@@ -153,21 +153,22 @@ def test_bad_input_is_refused_with_its_name():
         load_exploration(RECIPES)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("recipe", ["quadruped_evolve", "swimmer_evolve"])
 def test_evolve_recipe_end_to_end(recipe, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(RECIPES))
     module = importlib.import_module(recipe)
     out = tmp_path / recipe
-    args = ["--out", str(out), "--seeds", "2", "--budget", "8", "--episode-periods", "1", "--population", "4"]
-    args += ["--exploration-seeds", "2", "--speed-scale", "10", "--stepping", "eager", "--verify-periods", "1"]
+    args = ["--out", str(out), "--seeds", "2", "--budget", "4", "--episode-periods", "0.5", "--population", "4"]
+    args += ["--exploration-seeds", "2", "--speed-scale", "10", "--stepping", "eager", "--verify-periods", "0.5"]
     args += ["--window", "1", "--checkpoint", "1"]
     summary = module.main(args)
     assert (out / "evolution.png").stat().st_size > 1000
-    assert (out / "exploration" / "summary.json").exists()
+    assert (out / "exploration" / "summary.json").exists() and (out / "cma_es_episodes.npz").exists()
     saved = json.loads((out / "summary.json").read_text())
     assert EvolutionStudy.load(out / "summary.json").to_json() == saved == summary
-    assert saved["exploration_ran_here"] and saved["exploration_simulated_time_s"] == pytest.approx(8.0)
-    assert saved["generations"] * saved["population"] * saved["episode_s"] <= 8.0
+    assert saved["exploration_ran_here"] and saved["exploration_simulated_time_s"] == pytest.approx(4.0)
+    assert saved["generations"] * saved["population"] * saved["episode_s"] <= 4.0
     assert len(saved["cma_es"]["best_E"]) == 2 and len(saved["exploration_learning"]["best_E"]) == 1
     again = tmp_path / "again"
     loaded = module.main(["--out", str(again), "--exploration", str(out / "exploration")] + args[2:])

@@ -453,15 +453,15 @@ def _exploration_best(side: ExplorationSide, robot: Robot, in_visits: bool) -> t
     return e, t
 
 
-def _exploration_gaits(side: ExplorationSide, robot: Robot, good: float) -> list[tuple[int, tuple[float, ...], float]]:
-    """The stable visits (at least one period) whose highest E is at least ``good``: (system,
-    the visit's mean limb phase differences, its highest E)."""
+def _exploration_gaits(side: ExplorationSide, robot: Robot) -> list[tuple[int, tuple[float, ...], float]]:
+    """The stable visits of at least one period: (system, the visit's mean limb phase
+    differences, its highest E)."""
     r = side.records
     limbs = limb_phases(r["phase", "phi"], robot.limb_muscles)
     out = []
     for b in range(r.batch_size[0]):
         for v in limb_visits(r["time"][b], r["controller", "mu"][b], r["performance", "E"][b], limbs[b], system=b):
-            if v.duration >= side.summary.period_T_s and v.max_e >= good:
+            if v.duration >= side.summary.period_T_s:
                 out.append((b, v.phi, v.max_e))
     return out
 
@@ -483,10 +483,12 @@ def _search_summary(
     per_run_times: list[np.ndarray],
     per_run_values: list[np.ndarray],
     gaits: list[tuple[int, Sequence[float]]],
-    runs: int,
+    best_gaits: list[Sequence[float] | None],
     settings: EvolutionSettings,
 ) -> dict[str, Any]:
-    """The best E, the time to reach each threshold, and the gaits of one search's runs."""
+    """The best E, the time to reach each threshold, and the gaits of one search's runs: those at
+    or above ``settings.good`` (``gaits``: run, limb phases) and each run's best one."""
+    runs = len(best_gaits)
     best = [float(np.max(v)) if len(v) and np.isfinite(np.max(v)) else None for v in per_run_values]
     reach = {}
     for th in settings.thresholds:
@@ -501,6 +503,7 @@ def _search_summary(
     count, clusters = _gait_count([p for _, p in gaits], settings.gait_radius)
     per_run = [_gait_count([p for r, p in gaits if r == k], settings.gait_radius)[0] for k in range(runs)]
     finite = [b for b in best if b is not None]
+    distinct_best, best_clusters = _gait_count([g for g in best_gaits if g is not None], settings.gait_radius)
     return {
         "runs": runs,
         "best_E": best,
@@ -508,6 +511,7 @@ def _search_summary(
         "best_E_max": max(finite) if finite else None,
         "time_to_reach": reach,
         "gaits": {"distinct": count, "per_run": per_run, "candidates": len(gaits), "clusters": clusters},
+        "best_gaits": {"distinct": distinct_best, "clusters": best_clusters},
     }
 
 
@@ -518,8 +522,10 @@ class EvolutionStudy(Result):
     ``cma_es``, ``exploration_basic`` and ``exploration_learning`` (and the ``_any_time`` variants,
     which count the exploration's E outside its stable visits too) each hold, per run (a CMA-ES
     seed, an exploring system): the best E within the budget, the simulated time to reach each
-    threshold (``None``: not reached), and the distinct gaits. ``figures`` (not saved) holds the
-    curves :func:`plot_evolution_figure` draws."""
+    threshold (``None``: not reached), the distinct gaits at or above ``settings["good"]`` and
+    among the runs' best ones. ``figures`` (not saved) holds the curves
+    :func:`plot_evolution_figure` draws and every CMA-ES episode (``episodes``: E, limb phases and
+    CMA-ES vectors, in each run's order; the recipes save it as ``cma_es_episodes.npz``)."""
 
     robot: str
     mode: str
@@ -586,6 +592,13 @@ def evolution_study(
         folder = Path(exploration)
     side = load_exploration(folder)
     ex = side.summary
+    # the exploration's records up to the budget (a longer exploration is compared over its start)
+    side.records = side.records[:, : int((side.records["time"][0] <= s.budget + 1e-9).sum())]
+    if s.budget > ex.simulated_time_s + 1e-6:
+        raise ValueError(
+            f"settings.budget {s.budget:g} s exceeds the exploration's {ex.simulated_time_s:g} s: the searches are"
+            " compared at equal simulated time"
+        )
     if s.tau is not None and not math.isclose(s.tau, ex.tau):
         raise ValueError(f"settings.tau {s.tau} differs from the exploration's {ex.tau}: the searches must share it")
     if not math.isclose(ex.control_step_s, ex.dt * s.control_steps):
@@ -599,21 +612,24 @@ def evolution_study(
     cma_times = [search.times] * runs
     cma_best = [np.maximum.accumulate(np.nan_to_num(v, nan=-np.inf)) for v in search.e]
     cma_gaits = [(r, tuple(search.limbs[r, k])) for r in range(runs) for k in np.flatnonzero(search.e[r] >= s.good)]
-    cma = _search_summary(cma_times, cma_best, cma_gaits, runs, s)
+    top = np.nanargmax(search.e, axis=1)
+    cma = _search_summary(cma_times, cma_best, cma_gaits, [tuple(search.limbs[r, top[r]]) for r in range(runs)], s)
 
-    gaits = _exploration_gaits(side, robot, s.good)
+    visits = _exploration_gaits(side, robot)
+    gaits = [g for g in visits if g[2] >= s.good]
     kinds: dict[str, dict[str, Any]] = {}
     curves_of: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for in_visits in (True, False):
         e, t = _exploration_best(side, robot, in_visits)
-        keep = t <= s.budget + 1e-9
         for kind in ("basic", "learning"):
             members = side.members(kind)
-            best = [np.maximum.accumulate(e[b, keep]) for b in members]
+            best = [np.maximum.accumulate(e[b]) for b in members]
             mine = [(members.index(b), p) for b, p, _ in gaits if b in members]
+            tops = [max((v for v in visits if v[0] == b), key=lambda v: v[2], default=None) for b in members]
+            top_gaits = [None if v is None else v[1] for v in tops]
             key = kind if in_visits else f"{kind}_any_time"
-            kinds[key] = _search_summary([t[keep]] * len(members), best, mine, len(members), s)
-            curves_of[key] = (t[keep], np.stack(best))
+            kinds[key] = _search_summary([t] * len(members), best, mine, top_gaits, s)
+            curves_of[key] = (t, np.stack(best))
     figures = {
         "robot": robot.name,
         "mode": s.mode,
@@ -624,6 +640,7 @@ def evolution_study(
         "cma_gaits": (search.limbs[search.e >= s.good], search.e[search.e >= s.good]),
         "exploration_gaits": (np.array([p for _, p, _ in gaits]), np.array([m for *_, m in gaits])),
         "limb_names": robot.limb_names,
+        "episodes": {"e": search.e, "limbs": search.limbs, "vectors": search.vectors},
     }
     return EvolutionStudy(
         robot=robot.name,
@@ -750,10 +767,12 @@ def evolution_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | N
     result = evolution_study(robot, settings, out, exploration)
     plot_evolution_figure(result, out / "evolution.png")
     result.save(out / "summary.json")
+    np.savez_compressed(out / "cma_es_episodes.npz", **result.figures["episodes"])
     c, b, lr = result.cma_es, result.exploration_basic, result.exploration_learning
     print(
         f"{robot.name}: CMA-ES ({settings.mode}, {settings.seeds} runs x {result.budget_s:g} s) best E median"
-        f" {c['best_E_median']}, exploration in stable visits: basic {b['best_E_median']}, learning"
+        f" {c['best_E_median']} (re-measured: {np.median(result.cma_es_best_verified_E):.3f}), exploration in"
+        f" stable visits: basic {b['best_E_median']}, learning"
         f" {lr['best_E_median']}; distinct gaits (E >= {settings.good:g}): CMA-ES {c['gaits']['distinct']}, basic"
         f" {b['gaits']['distinct']}, learning {lr['gaits']['distinct']}; wrote {out}"
     )
