@@ -20,6 +20,7 @@ from neurobody.experiments.evolution import (
     EvolutionSettings,
     EvolutionStudy,
     _Layout,
+    _search_summary,
     evolve,
     load_exploration,
 )
@@ -129,6 +130,18 @@ def test_layout_maps_vectors_to_antiphase_pairs_and_homosynaptic_weights():
 def test_best_so_far_on_a_grid_holds_each_value_from_its_time_on():
     got = best_so_far_on_grid(np.array([1.0, 2.0]), np.array([[0.3, 0.5]]), np.array([0.5, 1.0, 1.5, 2.0, 9.0]))
     assert np.isnan(got[0, 0]) and got[0, 1:].tolist() == [0.3, 0.3, 0.5, 0.5]
+
+
+def test_search_summary_counts_a_run_that_never_reached_as_later_than_any():
+    t = np.array([10.0, 20.0, 30.0])
+    best = [np.array([0.6, 0.9, 0.9]), np.array([0.1, 0.55, 0.6]), np.array([0.1, 0.2, 0.3])]
+    gaits = [(0, (0.0, 0.0)), (0, (0.1, 0.0)), (0, (3.0, 3.0)), (1, (0.0, 0.1))]
+    out = _search_summary([t] * 3, best, gaits, [(0.0, 0.0), (0.05, 0.0), None], EvolutionSettings())
+    assert out["best_E"] == [0.9, 0.6, 0.3] and out["best_E_median"] == 0.6
+    assert out["time_to_reach"]["0.5"] == {"times_s": [10.0, 20.0, None], "reached": 2, "median_s": 20.0}
+    assert out["time_to_reach"]["0.8"] == {"times_s": [20.0, None, None], "reached": 1, "median_s": None}
+    assert out["gaits"]["distinct"] == 2 and out["gaits"]["per_run"] == [2, 1, 0]
+    assert out["best_gaits"]["distinct"] == 1
 
 
 def test_bad_input_is_refused_with_its_name():

@@ -493,12 +493,12 @@ def _search_summary(
     reach = {}
     for th in settings.thresholds:
         times = [_first_reach(t, v, th) for t, v in zip(per_run_times, per_run_values, strict=True)]
-        done = sorted(x for x in times if x is not None)
+        # the median over all runs, a run that never reached counting as later than any
+        median = float(np.median([math.inf if x is None else x for x in times]))
         reach[f"{th:g}"] = {
             "times_s": times,
-            "reached": len(done),
-            # the median over all runs, a run that never reached counting as later than any
-            "median_s": float(np.median(done)) if len(done) > runs / 2 else None,
+            "reached": sum(x is not None for x in times),
+            "median_s": median if math.isfinite(median) else None,
         }
     count, clusters = _gait_count([p for _, p in gaits], settings.gait_radius)
     per_run = [_gait_count([p for r, p in gaits if r == k], settings.gait_radius)[0] for k in range(runs)]
