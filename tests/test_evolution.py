@@ -138,6 +138,8 @@ def test_search_summary_counts_a_run_that_never_reached_as_later_than_any():
     gaits = [(0, (0.0, 0.0)), (0, (0.1, 0.0)), (0, (3.0, 3.0)), (1, (0.0, 0.1))]
     out = _search_summary([t] * 3, best, gaits, [(0.0, 0.0), (0.05, 0.0), None], EvolutionSettings())
     assert out["best_E"] == [0.9, 0.6, 0.3] and out["best_E_median"] == 0.6
+    nothing = _search_summary([t] * 2, [best[0], np.full(3, -np.inf)], [], [None, None], EvolutionSettings())
+    assert nothing["best_E"] == [0.9, None] and nothing["best_E_median"] == 0.45
     assert out["time_to_reach"]["0.5"] == {"times_s": [10.0, 20.0, None], "reached": 2, "median_s": 20.0}
     assert out["time_to_reach"]["0.8"] == {"times_s": [20.0, None, None], "reached": 1, "median_s": None}
     assert out["gaits"]["distinct"] == 2 and out["gaits"]["per_run"] == [2, 1, 0]

@@ -502,13 +502,14 @@ def _search_summary(
         }
     count, clusters = _gait_count([p for _, p in gaits], settings.gait_radius)
     per_run = [_gait_count([p for r, p in gaits if r == k], settings.gait_radius)[0] for k in range(runs)]
-    finite = [b for b in best if b is not None]
+    # a run that measured nothing (an exploring system without a stable visit) reached E = 0
+    reached = [0.0 if b is None else b for b in best]
     distinct_best, best_clusters = _gait_count([g for g in best_gaits if g is not None], settings.gait_radius)
     return {
         "runs": runs,
         "best_E": best,
-        "best_E_median": float(np.median(finite)) if finite else None,
-        "best_E_max": max(finite) if finite else None,
+        "best_E_median": float(np.median(reached)),
+        "best_E_max": max(reached),
         "time_to_reach": reach,
         "gaits": {"distinct": count, "per_run": per_run, "candidates": len(gaits), "clusters": clusters},
         "best_gaits": {"distinct": distinct_best, "clusters": best_clusters},
