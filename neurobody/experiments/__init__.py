@@ -9,6 +9,8 @@ loads from JSON. The recipes in ``recipes/`` are thin command lines around them.
 * :mod:`~neurobody.experiments.sweep` -- the paper's ambiguous readings side by side;
 * :mod:`~neurobody.experiments.robots` -- the MuJoCo robots' exploration, replay and video
   (imports dm_control, so not imported here);
+* :mod:`~neurobody.experiments.evolution` -- a CMA-ES baseline on the robots against their
+  exploration at equal simulated time (imports the robots, so not imported here);
 * :mod:`~neurobody.experiments.runs`, :mod:`~neurobody.experiments.results`,
   :mod:`~neurobody.experiments.cli` -- what they share.
 
