@@ -53,7 +53,7 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from ..analysis.landscape_learning import initial_state_with_weights
-from ..analysis.locomotion import limb_phases, limb_visits
+from ..analysis.locomotion import LimbVisit, limb_phases
 from ..analysis.phase_space import circular_mean, cluster_points
 from ..analysis.plotting_evolution import GaitPoints, SearchCurve, plot_search_comparison
 from ..architectures import paper_circuit
@@ -61,7 +61,16 @@ from ..body import HeldBody
 from ..calibration import FreeParameter
 from ..simulator import Simulator
 from .results import Result, unsaved
-from .robots import _COMPILE, Robot, RobotExploration, RobotSettings, calibrate, explore_robot, robot_config
+from .robots import (
+    _COMPILE,
+    Robot,
+    RobotExploration,
+    RobotSettings,
+    _visits,
+    calibrate,
+    explore_robot,
+    robot_config,
+)
 from .runs import new_out_folder
 
 __all__ = [
@@ -436,34 +445,17 @@ def load_exploration(folder: str | Path) -> ExplorationSide:
     return ExplorationSide(folder, RobotExploration.load(summary), TensorDict.load_memmap(str(records)))
 
 
-def _exploration_best(side: ExplorationSide, robot: Robot, in_visits: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Each system's performance at its sample times ``[B, T]``, only inside its stable visits of at
-    least one period (``in_visits``, else everywhere; elsewhere -inf), and the times ``[T]``."""
+def _exploration_e(side: ExplorationSide, visits: list[list[LimbVisit]] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each system's performance at its sample times ``[B, T]``, only inside its ``visits`` (else
+    everywhere; elsewhere -inf), and the times ``[T]``."""
     r = side.records
-    t = r["time"][0].numpy()
     e = r["performance", "E"][..., 0].numpy().copy()
-    if in_visits:
-        limbs = limb_phases(r["phase", "phi"], robot.limb_muscles)
+    if visits is not None:
         keep = np.zeros_like(e, dtype=bool)
-        for b in range(e.shape[0]):
-            for v in limb_visits(r["time"][b], r["controller", "mu"][b], r["performance", "E"][b], limbs[b]):
-                if v.duration >= side.summary.period_T_s:
-                    keep[b, v.start_index : v.stop_index] = True
+        for v in (v for vs in visits for v in vs):
+            keep[v.system, v.start_index : v.stop_index] = True
         e[~keep] = -np.inf
-    return e, t
-
-
-def _exploration_gaits(side: ExplorationSide, robot: Robot) -> list[tuple[int, tuple[float, ...], float]]:
-    """The stable visits of at least one period: (system, the visit's mean limb phase
-    differences, its highest E)."""
-    r = side.records
-    limbs = limb_phases(r["phase", "phi"], robot.limb_muscles)
-    out = []
-    for b in range(r.batch_size[0]):
-        for v in limb_visits(r["time"][b], r["controller", "mu"][b], r["performance", "E"][b], limbs[b], system=b):
-            if v.duration >= side.summary.period_T_s:
-                out.append((b, v.phi, v.max_e))
-    return out
+    return e, r["time"][0].numpy()
 
 
 # -- the comparison --------------------------------------------------------------------------------
@@ -616,18 +608,20 @@ def evolution_study(
     top = np.nanargmax(search.e, axis=1)
     cma = _search_summary(cma_times, cma_best, cma_gaits, [tuple(search.limbs[r, top[r]]) for r in range(runs)], s)
 
-    visits = _exploration_gaits(side, robot)
-    gaits = [g for g in visits if g[2] >= s.good]
+    # the stays Figures 11-12 count: mu < 0.001 for at least one period
+    visits = _visits(robot, side.records, ex.period_T_s)
+    found = [(v.system, v.phi, v.max_e) for vs in visits for v in vs]
+    gaits = [g for g in found if g[2] >= s.good]
     kinds: dict[str, dict[str, Any]] = {}
     curves_of: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for in_visits in (True, False):
-        e, t = _exploration_best(side, robot, in_visits)
+        e, t = _exploration_e(side, visits if in_visits else None)
         for kind in ("basic", "learning"):
             members = side.members(kind)
             best = [np.maximum.accumulate(e[b]) for b in members]
             mine = [(members.index(b), p) for b, p, _ in gaits if b in members]
-            tops = [max((v for v in visits if v[0] == b), key=lambda v: v[2], default=None) for b in members]
-            top_gaits = [None if v is None else v[1] for v in tops]
+            tops = [max(visits[b], key=lambda v: v.max_e, default=None) for b in members]
+            top_gaits = [None if v is None else v.phi for v in tops]
             key = kind if in_visits else f"{kind}_any_time"
             kinds[key] = _search_summary([t] * len(members), best, mine, top_gaits, s)
             curves_of[key] = (t, np.stack(best))
