@@ -188,3 +188,6 @@ def test_evolve_recipe_end_to_end(recipe, tmp_path, monkeypatch):
     again = tmp_path / "again"
     loaded = module.main(["--out", str(again), "--exploration", str(out / "exploration")] + args[2:])
     assert not loaded["exploration_ran_here"] and loaded["cma_es"] == saved["cma_es"]
+    longer = ["--out", str(tmp_path / "longer"), "--exploration", str(out / "exploration"), "--budget", "5"]
+    with pytest.raises(ValueError, match="exceeds the exploration's 4 s"):
+        module.main(longer + args[2:4] + args[6:])
