@@ -48,6 +48,7 @@ __all__ = [
     "DEFAULT_REST_ANGLE",
     "BodyUnstableError",
     "MJCFError",
+    "MuscleDamage",
     "MuscleMapError",
     "MuscleSpec",
     "MuscleMap",
@@ -163,6 +164,32 @@ class MuscleMap:
     @property
     def muscle_names(self) -> tuple[str, ...]:
         return tuple(f"{p.joint}_{side}" for p in self.pairs for side in ("flexor", "extensor"))
+
+
+@dataclass(frozen=True)
+class MuscleDamage:
+    """From simulated time ``time`` (s) on, the muscles ``muscles`` keep ``factor`` of their strength.
+
+    A muscle's whole force (eq 15: its elastic, active and viscous parts, ``s`` and ``c`` alike)
+    scales by ``factor``, and so does its tension signal ``S^Ib`` (eq 4; the Golgi tendon organ
+    feels the weakened muscle's force): 0 disables the muscle, leaving its joint passive.
+    ``muscles`` names muscles (``"<joint>_flexor"``, ``"<joint>_extensor"``) or joints (both
+    muscles of the pair). The change takes effect at the first physics step at or after ``time``.
+    """
+
+    time: float
+    muscles: tuple[str, ...]
+    factor: float
+
+    def __post_init__(self) -> None:
+        muscles = (self.muscles,) if isinstance(self.muscles, str) else tuple(self.muscles)
+        if not muscles:
+            raise ValueError("a muscle damage names no muscle")
+        if not (math.isfinite(self.time) and self.time >= 0):
+            raise ValueError(f"damage time must be finite and >= 0 s, got {self.time}")
+        if not (math.isfinite(self.factor) and self.factor >= 0):
+            raise ValueError(f"damage factor must be finite and >= 0 (0 disables a muscle), got {self.factor}")
+        object.__setattr__(self, "muscles", muscles)
 
 
 def _load_spec(model: str | os.PathLike | mjcf.RootElement | mujoco.MjSpec, assets: dict | None):
@@ -376,6 +403,7 @@ class MujocoBody(ExternalBody):
         self.model = _compile(spec, self.source)
         self.physics_dt = float(self.model.opt.timestep)
         self._index(pairs)
+        self._init_damage()
 
         nthread = min(os.cpu_count() or 1, self.batch_size) if nthread is None else int(nthread)
         if backend == "batch":
@@ -507,6 +535,7 @@ class MujocoBody(ExternalBody):
         self._sim.reset()
         self._sim.ctrl[:] = 0.0
         self._steps = 0
+        self._sync_damage()
 
     def advance(self, command: Tensor, duration: float) -> None:
         """Hold ``ctrl = tanh(command)`` (eq 16) for ``duration`` s of physics steps, run in C.
@@ -528,9 +557,7 @@ class MujocoBody(ExternalBody):
             bad = np.flatnonzero(~np.isfinite(u).all(axis=1)).tolist()
             raise ValueError(f"command is not finite in batch elements {bad}")
         self._sim.ctrl[:, self._act] = np.tanh(u)
-        self._sim.step(nstep)
-        self._steps += nstep
-        self._check_stable()
+        self._step_through_damage(nstep)
 
     def _check_stable(self) -> None:
         warned = self._sim.warnings[:, _DIVERGENCE_WARNINGS].any(axis=1)
@@ -571,7 +598,7 @@ class MujocoBody(ExternalBody):
         length, velocity, u = self.muscle_state()
         out[:, :n], out[:, n : 2 * n] = length, velocity
         if self.ib_kind == "tension":
-            out[:, 2 * n : 3 * n] = (self.k0 + u) / self.k0 * (length - self._rest) / self._rest
+            out[:, 2 * n : 3 * n] = (self.k0 + u) / self.k0 * (length - self._rest) / self._rest * self._strength
         else:
             out[:, 2 * n : 3 * n] = self._force(length, velocity, u)
         if self._ib_muscles.size:
@@ -606,6 +633,89 @@ class MujocoBody(ExternalBody):
             raise ValueError("the copies of a batch share one clock; got states of different times")
         self._sim.set_state(state)
         self._steps = round(float(state[0, 0]) / self.physics_dt)
+        self._sync_damage()
+
+    # ------------------------------------------------------------------ damage (MuscleDamage)
+    # Every copy of the batch shares one clock, so a schedule changes all of them at once. The
+    # actuators' gains follow the body's own time (advance, reset, set_state), so any Simulator
+    # path and any replay from a checkpoint see the schedule as the uninterrupted run did.
+    @property
+    def damage(self) -> tuple[MuscleDamage, ...]:
+        """The damage schedule, in time order (empty: an intact body)."""
+        return self._damage
+
+    def set_damage(self, schedule: Iterable[MuscleDamage]) -> MujocoBody:
+        """Replace the damage schedule (see :class:`MuscleDamage`; factors of events on the same
+        muscle multiply) and apply it at the current time; returns the body.
+
+        Raises:
+            MuscleMapError: an event names neither a muscle nor a muscle joint of this body.
+        """
+        events = list(schedule)
+        for event in events:
+            if not isinstance(event, MuscleDamage):
+                raise TypeError(f"a damage schedule holds MuscleDamage events, got {type(event).__name__}")
+        events.sort(key=lambda d: d.time)
+        names = self.muscle_names
+        joints = [p.joint for p in self.muscle_map]
+        masks = []
+        for event in events:
+            mask = np.zeros(self.n_muscles, dtype=bool)
+            for name in event.muscles:
+                if name in names:
+                    mask[names.index(name)] = True
+                elif name in joints:
+                    mask[2 * joints.index(name) : 2 * joints.index(name) + 2] = True
+                else:
+                    raise MuscleMapError(f"damage names {name!r}, neither a muscle {list(names)} nor a joint {joints}")
+            masks.append(mask)
+        self._damage = tuple(events)
+        self._damage_steps = [math.ceil(d.time / self.physics_dt - 1e-9) for d in events]
+        self._damage_masks = masks
+        self._sync_damage()
+        return self
+
+    def strength(self) -> np.ndarray:
+        """Each muscle's strength factor now, ``[N]`` (1: intact)."""
+        return self._strength.copy()
+
+    def _init_damage(self) -> None:
+        self._intact = (
+            self.model.actuator_gainprm[self._act].copy(),
+            self.model.actuator_biasprm[self._act].copy(),
+            self._scale.copy(),
+            self._damping.copy(),
+        )
+        self._damage, self._damage_steps, self._damage_masks = (), [], []
+        self._strength = np.ones(self.n_muscles)
+
+    def _sync_damage(self) -> None:
+        """Put the gains of the schedule at the current time into the model (and the batch's copy)."""
+        strength = np.ones(self.n_muscles)
+        for step, mask, event in zip(self._damage_steps, self._damage_masks, self._damage, strict=True):
+            if step <= self._steps:
+                strength[mask] *= event.factor
+        if np.array_equal(strength, self._strength):
+            return
+        gain, bias, scale, damping = self._intact
+        self.model.actuator_gainprm[self._act] = gain * strength[:, None]
+        self.model.actuator_biasprm[self._act] = bias * strength[:, None]
+        if isinstance(self._sim, _BatchBackend):  # the batch steps its own copy of the model
+            self._sim.batch.expand("actuator_gainprm")[:, self._act] = self.model.actuator_gainprm[self._act]
+            self._sim.batch.expand("actuator_biasprm")[:, self._act] = self.model.actuator_biasprm[self._act]
+        self._scale, self._damping = scale * strength, damping * strength
+        self._strength = strength
+
+    def _step_through_damage(self, nstep: int) -> None:
+        """``nstep`` physics steps, split at the schedule's events so that each takes effect at its step."""
+        while nstep:
+            upcoming = [s for s in self._damage_steps if self._steps < s < self._steps + nstep]
+            part = min(upcoming, default=self._steps + nstep) - self._steps
+            self._sim.step(part)
+            self._steps += part
+            self._check_stable()
+            self._sync_damage()
+            nstep -= part
 
     # ------------------------------------------------------------------ rendering
     def render(

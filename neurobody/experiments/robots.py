@@ -87,6 +87,8 @@ __all__ = [
     "plot_robot_figures",
     "robot_config",
     "robot_main",
+    "robot_parser",
+    "robot_settings",
     "trot_phases",
 ]
 
@@ -683,6 +685,12 @@ QUADRUPED = Robot(
 
 
 def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, RobotSettings]:
+    p = robot_parser(robot, doc)
+    return robot_settings(p, p.parse_args(argv))
+
+
+def robot_parser(robot: Robot, doc: str) -> argparse.ArgumentParser:
+    """The robot recipes' command line (:class:`RobotSettings`' options), for a recipe to extend."""
     d = RobotSettings()
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_explore"), help="output folder (new)")
@@ -705,7 +713,11 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, Ro
         default=d.stepping,
         help="the neural steps: fused into one C++ loop (seconds to compile), eager, or torch.compile'd",
     )
-    args = p.parse_args(argv)
+    return p
+
+
+def robot_settings(p: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[Path, RobotSettings]:
+    """The output folder and :class:`RobotSettings` of ``args`` parsed by :func:`robot_parser`'s ``p``."""
     try:
         width, height = (int(v) for v in args.video_size.lower().split("x"))
     except ValueError:
