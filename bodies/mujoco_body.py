@@ -687,10 +687,12 @@ class MujocoBody(ExternalBody):
             self._damping.copy(),
         )
         self._damage, self._damage_steps, self._damage_masks = (), [], []
-        self._strength = np.ones(self.n_muscles)
+        self._strength, self._intact_now = np.ones(self.n_muscles), True
 
     def _sync_damage(self) -> None:
         """Put the gains of the schedule at the current time into the model (and the batch's copy)."""
+        if not self._damage and self._intact_now:
+            return  # the hot path of an intact body
         strength = np.ones(self.n_muscles)
         for step, mask, event in zip(self._damage_steps, self._damage_masks, self._damage, strict=True):
             if step <= self._steps:
@@ -704,7 +706,7 @@ class MujocoBody(ExternalBody):
             self._sim.batch.expand("actuator_gainprm")[:, self._act] = self.model.actuator_gainprm[self._act]
             self._sim.batch.expand("actuator_biasprm")[:, self._act] = self.model.actuator_biasprm[self._act]
         self._scale, self._damping = scale * strength, damping * strength
-        self._strength = strength
+        self._strength, self._intact_now = strength, bool((strength == 1).all())
 
     def _step_through_damage(self, nstep: int) -> None:
         """``nstep`` physics steps, split at the schedule's events so that each takes effect at its step."""
