@@ -27,6 +27,7 @@ from neurobody.experiments.damage import (  # noqa: E402
     DamageSettings,
     DamageStudy,
     SystemRecovery,
+    held_gait,
     period_average,
     recovery_statistics,
     recovery_time,
@@ -157,6 +158,8 @@ def test_bad_damage_is_refused_clearly():
         DamageSettings(LEG, fraction=1.5)
     with pytest.raises(ValueError, match="baseline"):
         DamageSettings(LEG, time=50.0, baseline=100.0)
+    with pytest.raises(ValueError, match="locking"):
+        DamageSettings(LEG, locking=0.0)
 
 
 def test_recovery_time_counts_from_the_fall_to_a_lasting_return():
@@ -169,6 +172,15 @@ def test_recovery_time_counts_from_the_fall_to_a_lasting_return():
     assert recovery_time(t, np.where(t < 40, 1.0, 0.1), 40.0, 0.8, hold=5.0) is None
     e = np.arange(10.0)
     np.testing.assert_allclose(period_average(e, 3), [0, 0.5, 1, 2, 3, 4, 5, 6, 7, 8])
+
+
+def test_a_held_gait_is_a_locked_pattern():
+    gen = torch.Generator().manual_seed(0)
+    locked = torch.tensor([3.0, -1.0]) + 0.1 * torch.randn(200, 2, generator=gen, dtype=torch.float64)
+    gait = held_gait(locked, 0.9)
+    assert gait is not None and gait[0] == pytest.approx(3.0, abs=0.05) and gait[1] == pytest.approx(-1.0, abs=0.05)
+    drifting = torch.stack([torch.linspace(-math.pi, math.pi, 200, dtype=torch.float64), locked[:, 1]], dim=1)
+    assert held_gait(drifting, 0.9) is None  # one limb's phase wanders: no gait
 
 
 def _recipe(name: str, monkeypatch):

@@ -15,10 +15,14 @@ its joints passive). The system first discovers a gait; after the damage its per
   whose E never fell below is *unimpaired*, recovery 0 s);
 * the performance regained: the mean E over the last ``baseline`` seconds of the run over ``E_pre``;
 * whether the new gait differs from the old: the limb phase differences (Figure 11's,
-  :func:`~neurobody.analysis.locomotion.limb_phases`) averaged over the last stable-regime visit
-  of at least one period that started before the damage (the old gait) and over the last one that
-  started after it (the new gait); they differ when some limb's phase moved by more than
-  ``gait_change`` rad. A system that stays in its old visit to the end keeps its gait.
+  :func:`~neurobody.analysis.locomotion.limb_phases`) held over the ``hold`` seconds before the
+  damage (the old gait) and over the ``hold`` seconds of the recovery (the new gait; the run's
+  last ``hold`` seconds for a system that was not impaired or did not recover), each the
+  circular mean of a pattern held with a mean resultant length of at least ``locking`` for every
+  limb (a system still exploring holds none); they differ when some limb's phase moved by more
+  than ``gait_change`` rad. The CPGs' phases lock whether or not mu is below the stable
+  regime's 0.001 (the swimmer holds its strokes at mu = 0.001-0.05), so the gaits are read from
+  the locking, not from the stable regime.
 
 :func:`explore_damage` writes ``exploration/records`` and ``before_after_damage.mp4`` (a replay of
 one system before the damage and at the run's end, from the exploration's checkpoints: the
@@ -42,8 +46,8 @@ from tensordict import TensorDict
 
 from bodies.mujoco_body import MujocoBody, MuscleDamage, write_video
 
-from ..analysis.locomotion import LimbVisit, limb_phases, limb_visits
-from ..analysis.phase_space import wrap
+from ..analysis.locomotion import limb_phases
+from ..analysis.phase_space import circular_mean, wrap
 from ..analysis.plotting_damage import DamageTraces, plot_damage_limb_phases, plot_damage_time_courses
 from ..blocks.constants import EPS_STABLE
 from .results import Result, unsaved
@@ -77,6 +81,8 @@ class DamageSettings:
         baseline: seconds over which the pre-damage and the final performance are averaged.
         hold: seconds the period-averaged E must stay above the target (``None``: 5 CPG periods).
         gait_change: the limb phase shift (rad) beyond which the new gait differs from the old.
+        locking: the mean resultant length of every limb phase difference over a window that
+            makes it a held gait (1: constant phases).
     """
 
     joints: tuple[str, ...]
@@ -86,6 +92,7 @@ class DamageSettings:
     baseline: float = 100.0
     hold: float | None = None
     gait_change: float = math.pi / 4
+    locking: float = 0.9
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "joints", (self.joints,) if isinstance(self.joints, str) else tuple(self.joints))
@@ -98,6 +105,8 @@ class DamageSettings:
             raise ValueError(f"hold must be > 0 s, got {self.hold}")
         if not 0 < self.gait_change <= math.pi:
             raise ValueError(f"gait_change must be in (0, pi] rad, got {self.gait_change}")
+        if not 0 < self.locking <= 1:
+            raise ValueError(f"locking must be in (0, 1], got {self.locking}")
 
     def schedule(self) -> tuple[MuscleDamage, ...]:
         """The body's damage schedule."""
@@ -109,7 +118,7 @@ class SystemRecovery(Result):
     """One system's response to the damage (see the module docstring).
 
     ``recovery_time_s`` is ``None`` when it did not recover (0 when unimpaired); the gaits are limb
-    phase differences (rad), ``None`` without a visit of at least one period.
+    phase differences (rad), ``None`` where no pattern was held.
     """
 
     system: int
@@ -186,20 +195,11 @@ def recovery_time(t: np.ndarray, smooth: np.ndarray, t_damage: float, target: fl
     return None
 
 
-def _gaits(
-    visits: Sequence[LimbVisit], t_damage: float, period: float, samples: int
-) -> tuple[list | None, list | None]:
-    """The old and the new gait (module docstring): the limb phases of the last visit of at least
-    one period started before the damage, and of the last one started after it (of ``samples``)."""
-    long = [v for v in visits if v.duration >= period]
-    before = [v for v in long if v.start < t_damage]
-    after = [v for v in long if v.start >= t_damage]
-    old = list(before[-1].phi) if before else None
-    if after:
-        return old, list(after[-1].phi)
-    if before and before[-1].stop_index == samples:
-        return old, old  # the old visit lasts to the end: the gait did not change
-    return old, None
+def held_gait(phi: torch.Tensor, locking: float) -> list[float] | None:
+    """The circular mean of limb phase differences ``phi [T, d]`` if every column's mean resultant
+    length is at least ``locking`` (a held pattern), else ``None``."""
+    resultant = torch.complex(torch.cos(phi), torch.sin(phi)).mean(dim=0).abs()
+    return circular_mean(phi, dim=0).tolist() if bool((resultant >= locking).all()) else None
 
 
 def analyse_recovery(
@@ -220,18 +220,16 @@ def analyse_recovery(
     pre = (t >= damage.time - damage.baseline) & (t < damage.time)
     final = t > t[-1] - damage.baseline
     half = e.shape[0] // 2
-    out, visits = [], []
+    out = []
     for b in range(e.shape[0]):
-        found = limb_visits(
-            records["time"][b], records["controller", "mu"][b], records["performance", "E"][b], limbs[b]
-        )
-        visits.append(found)
         e_pre, e_final = float(e[b, pre].mean()), float(e[b, final].mean())
         target = damage.fraction * e_pre
         rec = recovery_time(t, smooth[b], damage.time, target, hold)
         after = t >= damage.time
         stop = after & (t < damage.time + rec) if rec else after
-        old, new = _gaits(found, damage.time, period, len(t))
+        start = damage.time + rec if rec else t[-1] - hold
+        windows = ((t >= damage.time - hold) & (t < damage.time), (t >= start - 1e-9) & (t < start + hold - 1e-9))
+        old, new = (held_gait(limbs[b, torch.from_numpy(w)], damage.locking) for w in windows)
         shift = None if old is None or new is None else float(wrap(torch.tensor(new) - torch.tensor(old)).abs().max())
         out.append(
             SystemRecovery(
