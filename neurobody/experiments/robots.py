@@ -684,11 +684,6 @@ QUADRUPED = Robot(
 )
 
 
-def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, RobotSettings]:
-    p = robot_parser(robot, doc)
-    return robot_settings(p, p.parse_args(argv))
-
-
 def robot_parser(robot: Robot, doc: str) -> argparse.ArgumentParser:
     """The robot recipes' command line (:class:`RobotSettings`' options), for a recipe to extend."""
     d = RobotSettings()
@@ -736,7 +731,8 @@ def robot_settings(p: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
 def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
     """A robot recipe: parse ``argv``, run :func:`explore_robot` into a new ``--out``, draw its
     figures, save its ``summary.json``; returns the summary."""
-    out, settings = _parse(robot, argv, doc or __doc__)
+    p = robot_parser(robot, doc or __doc__)
+    out, settings = robot_settings(p, p.parse_args(argv))
     new_out_folder(out)
     # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
     torch.set_num_threads(1)
