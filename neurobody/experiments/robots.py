@@ -87,6 +87,8 @@ __all__ = [
     "plot_robot_figures",
     "robot_config",
     "robot_main",
+    "robot_parser",
+    "robot_settings",
     "trot_phases",
 ]
 
@@ -682,7 +684,8 @@ QUADRUPED = Robot(
 )
 
 
-def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, RobotSettings]:
+def robot_parser(robot: Robot, doc: str) -> argparse.ArgumentParser:
+    """The robot recipes' command line (:class:`RobotSettings`' options), for a recipe to extend."""
     d = RobotSettings()
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_explore"), help="output folder (new)")
@@ -705,7 +708,11 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, Ro
         default=d.stepping,
         help="the neural steps: fused into one C++ loop (seconds to compile), eager, or torch.compile'd",
     )
-    args = p.parse_args(argv)
+    return p
+
+
+def robot_settings(p: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[Path, RobotSettings]:
+    """The output folder and :class:`RobotSettings` of ``args`` parsed by :func:`robot_parser`'s ``p``."""
     try:
         width, height = (int(v) for v in args.video_size.lower().split("x"))
     except ValueError:
@@ -724,7 +731,8 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, Ro
 def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
     """A robot recipe: parse ``argv``, run :func:`explore_robot` into a new ``--out``, draw its
     figures, save its ``summary.json``; returns the summary."""
-    out, settings = _parse(robot, argv, doc or __doc__)
+    p = robot_parser(robot, doc or __doc__)
+    out, settings = robot_settings(p, p.parse_args(argv))
     new_out_folder(out)
     # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
     torch.set_num_threads(1)
