@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
 
 from ..blocks.constants import EPS_STABLE  # noqa: E402
-from .locomotion import LimbVisit  # noqa: E402
+from .locomotion import HIGH_E, LOW_E, STALL_BAND, LimbVisit, performance_bins  # noqa: E402
 from .plotting import PI_TICKS, _save, _wrap  # noqa: E402
 from .visits import performance_histograms, stable_stretches  # noqa: E402
 
@@ -32,13 +32,13 @@ __all__ = [
     "plot_time_courses",
     "plot_limb_phase_exploration",
     "plot_visit_performance",
+    "plot_histogram_intervals",
+    "plot_stall",
     "plot_snapshots",
     "plot_oscillations",
     "plot_distance",
 ]
 
-#: Figure 11's thresholds: E < LOW_E is very poor (black), E > HIGH_E high performing (red).
-LOW_E, HIGH_E = 0.2, 0.6
 _LEVELS = np.linspace(LOW_E, HIGH_E, 5)
 #: Figure 11's colour code as a colour map and norm (use with ``extend="both"`` colour bars).
 E11_CMAP = ListedColormap(matplotlib.colormaps["jet"](np.linspace(0.05, 0.8, len(_LEVELS) - 1))).with_extremes(
@@ -151,8 +151,7 @@ def _phase_axes(ax, i: int, j: int) -> None:
 
 
 def _bins(groups: Sequence[ExplorationGroup]) -> np.ndarray:
-    top = max([1.0] + [v.max_e for g in groups for v in g.visits])
-    return np.arange(0.0, math.ceil(top * 10 - 1e-9) / 10 + 0.05, 0.1)
+    return performance_bins([v for g in groups for v in g.visits])
 
 
 def plot_limb_phase_exploration(groups: Sequence[ExplorationGroup], path: str | Path, title: str = "") -> None:
@@ -231,6 +230,99 @@ def plot_visit_performance(
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
     ax.set_title("visited limb phases superposed", fontsize=9)
+    _save(fig, path, title)
+
+
+def _interval_bars(ax, x: np.ndarray, width: float, entry: dict, label: str, colour: str) -> None:
+    value, low, high = (np.asarray(entry[k], dtype=float) for k in ("value", "low", "high"))
+    err = np.stack([value - low, high - value])
+    ax.bar(x, value, width=width, color=colour, alpha=0.75, label=label, edgecolor="k", linewidth=0.3)
+    ax.errorbar(x, value, yerr=np.nan_to_num(err), fmt="none", ecolor="k", elinewidth=0.8, capsize=2)
+
+
+def plot_histogram_intervals(statistics: dict, path: str | Path, title: str = "") -> None:
+    """Figure 11's histograms of two kinds of system on the same axes with their 95% bootstrap
+    intervals over systems (the visit count and the total visit duration per bin of the visit's
+    highest E), and the fractions above E = 0.6 with their intervals and permutation p-values;
+    ``statistics`` is :func:`~neurobody.analysis.locomotion.seed_statistics`'s dict."""
+    edges = np.asarray(statistics["bins"], dtype=float)
+    centres, width = 0.5 * (edges[:-1] + edges[1:]), 0.4 * np.diff(edges)
+    labels = list(statistics["histograms"])
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.0))
+    for c, (key, ylabel) in enumerate((("counts", "visit count"), ("durations_s", "total visit duration (s)"))):
+        ax = axes[c]
+        for k, label in enumerate(labels):
+            n = statistics["systems"][label]
+            offset = (k - 0.5) * width
+            _interval_bars(
+                ax,
+                centres + offset,
+                width,
+                statistics["histograms"][label][key],
+                f"{label} ({n})",
+                _GROUP_COLOURS[k % 2],
+            )
+        ax.axvline(HIGH_E, color="0.5", lw=0.6, ls="--")
+        ax.set_xlabel("highest performance E of the visit")
+        ax.set_ylabel(ylabel)
+        ax.set_xticks(edges[::2])
+        ax.legend(fontsize=8)
+    ax = axes[2]
+    high = statistics["high_E"]
+    measures = [m for m in high if m not in ("threshold", "visits above per system")]  # the fractions
+    x = np.arange(len(measures))
+    for k, label in enumerate(labels):
+        entry = {q: [high[m][label][q] for m in measures] for q in ("value", "low", "high")}
+        _interval_bars(ax, x + (k - 0.5) * 0.38, 0.38, entry, label, _GROUP_COLOURS[k % 2])
+    for i, m in enumerate(measures):
+        ax.annotate(
+            f"p = {high[m]['p_value']:.3g}", (i, 1.02), ha="center", fontsize=8, xycoords=("data", "axes fraction")
+        )
+    ax.set_xticks(x, [m.replace(" (", "\n(") for m in measures], fontsize=7)
+    ax.set_ylabel(f"fraction above E = {high['threshold']:g}")
+    ax.legend(fontsize=8, loc="upper right")
+    _save(fig, path, title)
+
+
+def plot_stall(
+    time: np.ndarray,
+    e: np.ndarray,
+    e_d: np.ndarray,
+    mu: np.ndarray,
+    columns: Sequence[tuple[str, Sequence[int]]],
+    window: tuple[float, float],
+    path: str | Path,
+    eps: float = EPS_STABLE,
+    title: str = "",
+) -> None:
+    """The stall seen close up: (left) E and E_d of the first system of each column group over
+    ``window`` (s), (middle) its mu on a log scale with the stable threshold ``eps`` and the stall
+    band's edge, (right) the distribution of log10 mu over all samples of each group."""
+    t = np.asarray(time, dtype=float).reshape(-1)
+    e, e_d, mu = (np.asarray(x, dtype=float).reshape(-1, len(t)) for x in (e, e_d, mu))
+    span = (t >= window[0]) & (t <= window[1])
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.6))
+    floor = 1e-6
+    for k, (label, members) in enumerate(columns):
+        b, colour = members[0], _GROUP_COLOURS[k % 2]
+        axes[0].plot(t[span], e[b, span], color=colour, lw=0.9, label=f"E, {label} (system {b})")
+        axes[0].plot(t[span], e_d[b, span], color=colour, lw=0.9, ls="--", label="E_d")
+        axes[1].semilogy(t[span], np.maximum(mu[b, span], floor), color=colour, lw=0.9, label=label)
+        pooled = np.log10(np.maximum(mu[list(members)].reshape(-1), floor))
+        axes[2].hist(pooled, bins=60, range=(math.log10(floor), 0), color=colour, alpha=0.5, density=True, label=label)
+    for ax in axes[1:]:
+        line = ax.axhline if ax is axes[1] else ax.axvline
+        for level, style in ((eps, "-"), (STALL_BAND, ":")):
+            line(level if ax is axes[1] else math.log10(level), color="k", lw=0.7, ls=style)
+    axes[0].set_xlabel("time (s)")
+    axes[0].set_ylabel("E, E_d")
+    axes[0].legend(fontsize=7)
+    axes[1].set_xlabel("time (s)")
+    axes[1].set_ylabel(f"μ (solid: {eps:g}, dotted: {STALL_BAND:g})")
+    axes[1].legend(fontsize=7)
+    axes[2].set_xlabel("log10 μ (all samples)")
+    axes[2].set_ylabel("density")
+    axes[2].legend(fontsize=7)
     _save(fig, path, title)
 
 

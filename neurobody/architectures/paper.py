@@ -120,6 +120,10 @@ class PaperConfig:
     heights: tuple[float, ...] | Tensor = PAPER_HEIGHTS
     variance: float = 0.4
     speed_scale: float | Tensor = 1.0
+    #: a second low-pass on the speed performance (eqs 24-25) before eqs (9)-(10), its time
+    #: constant in CPG periods (an addition that lifts the swimmer's stall,
+    #: ``docs/robots_at_scale.md``; ``None``: E as printed)
+    stroke_filter: float | None = None
     hold_pattern: bool = False
     #: hold the bifurcation parameter at this value (float or ``[B]``) instead of running the
     #: controller: Figure 4's landscape is mu = 0, Figure 3 sweeps it. No controller and no
@@ -252,6 +256,11 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
     ):
         if value not in options:
             raise ValueError(f"PaperConfig.{name} must be one of {options}, got {value!r}")
+    if config.stroke_filter is not None and (config.performance != "speed" or not config.stroke_filter > 0):
+        raise ValueError(
+            "PaperConfig.stroke_filter (periods) must be > 0 and needs performance='speed', got"
+            f" {config.stroke_filter!r} with performance={config.performance!r}"
+        )
     n = body.n_muscles
     tau_h = 5 * config.period
     if config.performance == "landscape":
@@ -265,7 +274,10 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             centers=config.centers, heights=config.heights, variance=config.variance, tau_e=5 * config.period
         )
     else:
-        performance = SpeedPerformance(dim=body.com_dim, tau_e=5 * config.period, scale=config.speed_scale)
+        stroke = None if config.stroke_filter is None else config.stroke_filter * config.period
+        performance = SpeedPerformance(
+            dim=body.com_dim, tau_e=5 * config.period, scale=config.speed_scale, tau_stroke=stroke
+        )
     blocks = {
         "body": body,
         "afferents": MuscleAfferents(n, reference_length=config.reference_length, scale_length=config.scale_length),

@@ -109,26 +109,55 @@ class LandscapePerformance(Block):
 class SpeedPerformance(Block):
     """The robots' performance, eqs (24)-(25): ``E = scale ||v_bar||``, ``tau_E dv_bar/dt = v - v_bar``.
 
+    With ``tau_stroke`` (an addition, not in the paper), ``E`` is that speed low-passed a second
+    time, ``tau_stroke dE/dt = scale ||v_bar|| - E``, before it reaches eqs (9)-(10): a body
+    whose speed swings within each stroke makes ``||v_bar||`` ripple at the stroke rate, eq (10)'s
+    ratchet lifts ``E_d`` to the ripple's peaks and ``E / E_d`` then dips below 1 every stroke,
+    which holds ``mu`` above the stable threshold (``docs/robots_at_scale.md``). A first-order
+    filter of ``tau_stroke = T`` scales a ripple of period ``T`` by ``1 / sqrt(1 + 4 pi^2)``
+    (0.16).
+
     Args:
         dim: the dimension of the centre-of-mass velocity.
         tau_e: the averaging time constant (> 0; ``5T``; float or ``[B]``).
         scale: multiplies ``E`` (float or ``[B]``; an addition, 1 in the paper).
+        tau_stroke: the second low-pass's time constant (> 0; float or ``[B]``; ``None``: no second
+            low-pass, eqs (24)-(25) as printed).
 
-    Ports: input ``com_vel`` (dim,); state ``v_mean`` (dim,), starting at 0; output ``E`` (1,)
-    (state only).
+    Ports: input ``com_vel`` (dim,); state ``v_mean`` (dim,), starting at 0, and with
+    ``tau_stroke`` ``E`` (1,), starting at 0; output ``E`` (1,) (state only).
     """
 
-    def __init__(self, dim: int = 2, tau_e: float | Tensor = 5 * PERIOD, scale: float | Tensor = 1.0) -> None:
+    def __init__(
+        self,
+        dim: int = 2,
+        tau_e: float | Tensor = 5 * PERIOD,
+        scale: float | Tensor = 1.0,
+        tau_stroke: float | Tensor | None = None,
+    ) -> None:
         super().__init__()
         check_count(dim=dim)
         check_positive(tau_e=tau_e)
         register_parameters(self, None, tau_e=tau_e, scale=scale)
-        self.state_ports = (Port("v_mean", (dim,)),)
+        self.filtered = tau_stroke is not None
+        states = [Port("v_mean", (dim,))]
+        if self.filtered:
+            check_positive(tau_stroke=tau_stroke)
+            register_parameters(self, None, tau_stroke=tau_stroke)
+            states.append(Port("E", (1,)))
+        self.state_ports = tuple(states)
         self.input_ports = (Port("com_vel", (dim,)),)
         self.output_ports = (Port("E", (1,), feedthrough=False),)
 
+    def speed(self, state: TensorMap) -> Tensor:
+        """Eq (25): ``scale ||v_bar||`` ``[B, 1]``."""
+        return self.scale * torch.linalg.vector_norm(state["v_mean"], dim=-1, keepdim=True)
+
     def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
-        return {"v_mean": lowpass(state["v_mean"], inputs["com_vel"], self.tau_e)}
+        out = {"v_mean": lowpass(state["v_mean"], inputs["com_vel"], self.tau_e)}
+        if self.filtered:
+            out["E"] = lowpass(state["E"], self.speed(state), self.tau_stroke)
+        return out
 
     def state_output(self, state: TensorMap) -> dict[str, Tensor]:
-        return {"E": self.scale * torch.linalg.vector_norm(state["v_mean"], dim=-1, keepdim=True)}
+        return {"E": state["E"] if self.filtered else self.speed(state)}

@@ -38,6 +38,7 @@ and a medium performer).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import time
@@ -58,13 +59,23 @@ from bodies.mujoco_body import MujocoBody, write_video  # noqa: E402
 from bodies.quadruped import LEGS, quadruped_body  # noqa: E402
 from bodies.swimmer import swimmer_body  # noqa: E402
 
-from ..analysis.locomotion import LimbVisit, limb_phases, limb_visits, path_metrics  # noqa: E402
+from ..analysis.locomotion import (  # noqa: E402
+    LimbVisit,
+    limb_phases,
+    limb_visits,
+    path_metrics,
+    performance_bins,
+    seed_statistics,
+    stall_diagnosis,
+)
 from ..analysis.plotting_locomotion import (  # noqa: E402
     ExplorationGroup,
     Oscillations,
+    plot_histogram_intervals,
     plot_limb_phase_exploration,
     plot_oscillations,
     plot_snapshots,
+    plot_stall,
     plot_time_courses,
     plot_visit_performance,
 )
@@ -72,7 +83,7 @@ from ..architectures import PaperConfig, paper_circuit  # noqa: E402
 from ..blocks.constants import PERIOD  # noqa: E402
 from ..body import ExternalBody, HeldBody  # noqa: E402
 from ..simulator import Simulator  # noqa: E402
-from .results import Result, unsaved  # noqa: E402
+from .results import Result, strict_json, unsaved  # noqa: E402
 from .runs import new_out_folder  # noqa: E402
 
 __all__ = [
@@ -81,12 +92,14 @@ __all__ = [
     "Robot",
     "RobotExploration",
     "RobotSettings",
+    "analyse_run",
     "calibrate",
     "explore_robot",
     "pair_phases",
     "plot_robot_figures",
     "robot_config",
     "robot_main",
+    "statistics_lines",
     "trot_phases",
 ]
 
@@ -157,6 +170,8 @@ class RobotSettings:
         video: render frames and the MP4.
         stepping: the neural steps: ``"fused"`` into one C++ loop (seconds to compile),
             ``"eager"``, or ``"compile"`` (torch.compile).
+        stroke_filter: :attr:`~neurobody.architectures.PaperConfig.stroke_filter`, the second
+            low-pass on E (CPG periods; ``None``: eqs 24-25 as printed).
     """
 
     seeds: int = 8
@@ -173,6 +188,7 @@ class RobotSettings:
     frame_every: int = 2
     video: bool = True
     stepping: str = "fused"
+    stroke_filter: float | None = None
 
     def __post_init__(self) -> None:
         if self.stepping not in _COMPILE:
@@ -181,6 +197,8 @@ class RobotSettings:
             raise ValueError("seeds must be an even number >= 2 (half basic, half learning)")
         if self.every % self.control_steps:
             raise ValueError("every must be a multiple of control_steps")
+        if self.stroke_filter is not None and not self.stroke_filter > 0:
+            raise ValueError(f"stroke_filter must be > 0 periods (or None), got {self.stroke_filter}")
 
 
 @dataclass
@@ -510,7 +528,76 @@ class RobotExploration(Result):
     total_wall_s: float
     config: dict[str, Any]
     settings: dict[str, Any]
+    #: :func:`~neurobody.analysis.locomotion.seed_statistics`: Figure 11's histograms with
+    #: intervals over systems, and E > 0.6 basic against learning
+    seed_statistics: dict[str, Any]
+    #: :func:`~neurobody.analysis.locomotion.stall_diagnosis` of each kind of system
+    stall: dict[str, Any]
     figures: dict[str, Any] | None = unsaved()
+
+
+def _kinds(seeds: int) -> list[tuple[str, range]]:
+    """The kinds of system of a batch of ``seeds``: the first half basic, the second learning."""
+    half = seeds // 2
+    return [("basic", range(half)), ("learning", range(half, seeds))]
+
+
+def _statistics(records: TensorDict, visits: list[list[LimbVisit]], period: float) -> tuple[dict, dict]:
+    """:func:`seed_statistics` and each kind's :func:`stall_diagnosis` of an exploration."""
+    kinds = _kinds(records.batch_size[0])
+    e = records["performance", "E"][..., 0].numpy()
+    statistics = seed_statistics(visits, e, kinds, performance_bins([v for vs in visits for v in vs]))
+    t, e_d, mu = records["time"][0].numpy(), records["controller", "E_d"].numpy(), records["controller", "mu"].numpy()
+    # the first 5 periods (E's build-up) left out, or fewer in a record too short to keep one
+    transient = min(5.0, max(0.0, (t[-1] - t[0]) / period - 1.0))
+    stall = {
+        label: stall_diagnosis(t, e[m], e_d[m, ..., 0], mu[m, ..., 0], period, transient=transient)
+        for label, m in kinds
+    }
+    return statistics, stall
+
+
+def _plot_statistics(records: TensorDict, statistics: dict, period: float, out: Path, tag: str) -> None:
+    """``fig11_histograms_ci.png`` (:func:`plot_histogram_intervals`) and ``stall.png``
+    (:func:`plot_stall` over ten periods from the middle of the run)."""
+    plot_histogram_intervals(statistics, out / "fig11_histograms_ci.png", title=f"Figure 11 over seeds: {tag}")
+    t = records["time"][0].numpy()
+    middle = 0.5 * (t[0] + t[-1])
+    plot_stall(
+        t,
+        records["performance", "E"].numpy(),
+        records["controller", "E_d"].numpy(),
+        records["controller", "mu"].numpy(),
+        _kinds(records.batch_size[0]),
+        (middle, middle + 10 * period),
+        out / "stall.png",
+        title=f"E, E_d and μ close up: {tag}",
+    )
+
+
+def statistics_lines(statistics: dict, stall: dict) -> list[str]:
+    """The printed summary of :func:`_statistics`: each E > 0.6 measure basic against learning
+    with its 95% interval and p-value, and each kind's stall diagnosis."""
+    high = statistics["high_E"]
+    lines = []
+    for name, c in high.items():
+        if name == "threshold":
+            continue
+        a, b, d = c["basic"], c["learning"], c["difference"]
+        lines.append(
+            f"  E > {high['threshold']:g}, {name}: basic {a['value']:.3g} [{a['low']:.3g}, {a['high']:.3g}], "
+            f"learning {b['value']:.3g} [{b['low']:.3g}, {b['high']:.3g}], difference {d['value']:.3g} "
+            f"[{d['low']:.3g}, {d['high']:.3g}], permutation p = {c['p_value']:.3g}"
+        )
+    for label, s in stall.items():
+        f = s["mu_fraction"]
+        lines.append(
+            f"  stall, {label}: ripple +-{s['ripple']['median']:.3f} (median per period), E/E_d median "
+            f"{s['E_over_Ed']['median']:.3f}, E_d / peak E {s['Ed_over_peak_E']['median']:.3f}; time stable "
+            f"{f['stable']:.3f}, in {s['band'][0]:g} <= mu < {s['band'][1]:g} {f['stall_band']:.3f}, "
+            f"exploring {f['exploring']:.3f}"
+        )
+    return lines
 
 
 def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExploration:
@@ -524,7 +611,7 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
     scale = s.speed_scale or 1.0 / gait["speed_m_per_s"]
     half = s.seeds // 2
     learning = torch.tensor([0.0] * half + [1.0] * half, dtype=torch.float64)
-    config = robot_config(tau, speed_scale=scale, learning=learning)
+    config = robot_config(tau, speed_scale=scale, learning=learning, stroke_filter=s.stroke_filter)
     period = config.period
     context, records, checkpoints = _explore(robot, s, config)
     records.memmap(prefix=str(out / "exploration" / "records"))
@@ -549,6 +636,7 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
 
     e_all = records["performance", "E"][..., 0]
     basic, learners = range(half), range(half, s.seeds)
+    statistics, stall = _statistics(records, visits, period)
     tag = f"{robot.name}, τ = {tau:g} s (T = {period:.2f} s), E = {scale:.3g} · |v̄| (m/s)"
     figures = {
         "robot": robot,
@@ -589,6 +677,8 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
         total_wall_s=time.perf_counter() - started,
         config=config.summary(),
         settings=asdict(s),
+        seed_statistics=statistics,
+        stall=stall,
         figures=figures,
     )
 
@@ -637,6 +727,26 @@ def plot_robot_figures(result: RobotExploration, out: Path) -> None:
         out / "fig15_oscillations.png",
         title=f"Figure 15: {tag}",
     )
+    _plot_statistics(records, result.seed_statistics, period, out, tag)
+
+
+def analyse_run(robot: Robot, folder: Path) -> dict:
+    """The statistics of a finished exploration in ``folder`` (its ``summary.json`` and
+    ``exploration/records``) computed again, as :func:`explore_robot` computes them: writes
+    ``statistics.json`` (``seed_statistics`` and ``stall``), ``fig11_histograms_ci.png`` and
+    ``stall.png`` into ``folder`` and returns what it wrote."""
+    folder = Path(folder)
+    summary = json.loads((folder / "summary.json").read_text())
+    if summary["robot"] != robot.name:
+        raise ValueError(f"{folder} holds a {summary['robot']} exploration, not a {robot.name} one")
+    records = TensorDict.load_memmap(folder / "exploration" / "records")
+    period = summary["period_T_s"]
+    statistics, stall = _statistics(records, _visits(robot, records, period), period)
+    out = {"seed_statistics": statistics, "stall": stall}
+    (folder / "statistics.json").write_text(json.dumps(strict_json(out), indent=1))
+    tag = f"{robot.name}, {records.batch_size[0]} systems x {float(records['time'][0, -1]):g} s"
+    _plot_statistics(records, statistics, period, folder, tag)
+    return out
 
 
 # -- the robots and their command line -----------------------------------------------------------
@@ -682,7 +792,7 @@ QUADRUPED = Robot(
 )
 
 
-def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, RobotSettings]:
+def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, RobotSettings, Path | None]:
     d = RobotSettings()
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_explore"), help="output folder (new)")
@@ -700,6 +810,20 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, Ro
     p.add_argument("--frame-every", type=int, default=d.frame_every, help="render every this many control steps")
     p.add_argument("--no-video", action="store_true", help="skip rendering (frames and MP4)")
     p.add_argument(
+        "--analyse",
+        type=Path,
+        default=None,
+        metavar="RUN",
+        help="run nothing: compute the statistics of the finished exploration in RUN again (statistics.json)",
+    )
+    p.add_argument(
+        "--stroke-filter",
+        type=float,
+        default=None,
+        metavar="PERIODS",
+        help="low-pass E a second time over this many CPG periods before eqs (9)-(10) (default: as printed)",
+    )
+    p.add_argument(
         "--stepping",
         choices=list(_COMPILE),
         default=d.stepping,
@@ -711,20 +835,26 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, Ro
     except ValueError:
         p.error(f"--video-size must be WxH, got {args.video_size!r}")
     names = ("seeds", "duration", "seed", "tau", "control_steps", "every", "checkpoint", "speed_scale", "window")
-    names += ("snapshots", "frame_every", "stepping")
+    names += ("snapshots", "frame_every", "stepping", "stroke_filter")
     try:
         settings = RobotSettings(
             **{k: getattr(args, k) for k in names}, video_size=(width, height), video=not args.no_video
         )
     except ValueError as err:
         p.error(str(err))
-    return args.out, settings
+    return args.out, settings, args.analyse
 
 
 def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
     """A robot recipe: parse ``argv``, run :func:`explore_robot` into a new ``--out``, draw its
-    figures, save its ``summary.json``; returns the summary."""
-    out, settings = _parse(robot, argv, doc or __doc__)
+    figures, save its ``summary.json`` and print it with :func:`statistics_lines`; returns the
+    summary. With ``--analyse RUN``, only :func:`analyse_run` on RUN."""
+    out, settings, analyse = _parse(robot, argv, doc or __doc__)
+    if analyse is not None:
+        found = analyse_run(robot, analyse)
+        print(f"{robot.name}: statistics of {analyse} written to {analyse / 'statistics.json'}")
+        print("\n".join(statistics_lines(found["seed_statistics"], found["stall"])))
+        return found
     new_out_folder(out)
     # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
     torch.set_num_threads(1)
@@ -737,4 +867,5 @@ def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None 
         f"{best['basic']}, learning {best['learning']}; "
         f"best behaviour straightness {result.best_behaviour['window_path']['straightness']:.2f}; wrote {out}"
     )
+    print("\n".join(statistics_lines(result.seed_statistics, result.stall)))
     return result.to_json()
