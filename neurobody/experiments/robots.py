@@ -33,6 +33,15 @@ visit over time; the visited phases superposed), the snapshot figure (``fig13_be
 Figure 16's for the quadruped: the best behaviour's snapshots with trails and its top view) and
 ``fig15_oscillations.png`` (joint angles, fin angles or muscle tensions and CPG outputs of a high
 and a medium performer).
+
+Over the seeds (``docs/robots_at_scale.md``): the summary's ``seed_statistics`` holds Figure 11's
+histograms with 95% bootstrap intervals over systems and the claim of sections 4.5-4.6 (learning
+finds E > 0.6 more often) measured, basic against learning, with a permutation test; ``stall``
+diagnoses what holds a system between the stable regime and exploration (the ripple of E per
+stroke, E against E_d, the time mu spends in each regime).
+``fig11_histograms_ci.png`` and ``stall.png`` draw them; ``--analyse RUN`` computes them again
+from a finished run's records. ``--stroke-filter PERIODS`` low-passes E a second time before eqs
+(9)-(10) (:attr:`~neurobody.architectures.PaperConfig.stroke_filter`, an addition).
 """
 
 from __future__ import annotations
