@@ -43,6 +43,10 @@ nav:
   - Reproduction:
       - Claim by claim: reproduction.md
       - Where the paper is under-specified: paper_gaps.md
+      - The robots over many seeds: robots_at_scale.md
+  - Beyond the paper:
+      - Re-adaptation after damage: beyond_paper_damage.md
+      - An evolutionary baseline: beyond_paper_evolution.md
   - Faults and bad inputs: errors.md
   - API reference:
       - Core: api/core.md
