@@ -40,6 +40,9 @@ __all__ = ["Simulator", "SimulationError"]
 
 #: the most samples one call of the fused step takes (its event slots grow with them)
 MAX_SAMPLES_PER_CALL = 64
+#: a fused call keeps ``event_slots`` events of each kind per this many steps (or per sample, where
+#: it takes several), so that a long chunk does not overflow its slots and step again eagerly
+FUSED_SLOT_STEPS = 1000
 
 
 class SimulationError(RuntimeError):
@@ -76,8 +79,8 @@ class Simulator:
             unrolling it: compile time no longer grows with ``chunk``, so ``chunk`` can be as
             large as ``every``. Events are kept in ``event_slots`` slots per system and chunk; a
             chunk with more events is stepped again unrolled, so none is lost.
-        event_slots: events of one kind a system can have in one looped chunk (a fused chunk of
-            several samples: per sample).
+        event_slots: events of one kind a system can have in one looped chunk (a fused chunk:
+            per :data:`FUSED_SLOT_STEPS` steps, or per sample where a call takes several).
         progress: show a progress bar.
         checkpoint_seconds: how often a streamed run saves a checkpoint (0: after every chunk).
         body: an :class:`~neurobody.body.ExternalBody` to co-simulate (explicit scheme): before
@@ -265,7 +268,7 @@ class Simulator:
                     yc,
                     yd,
                     list(self._event_specs),
-                    self.event_slots * self._samples_per_call,
+                    self._fused_slots(),
                     self.dt,
                     samples=self._samples_per_call,
                     every=self.every,
@@ -292,6 +295,10 @@ class Simulator:
             fn = self.advance_loop if self.loop else self.advance
             self._compiled = torch.compile(fn, dynamic=False, options=options)
         return self._compiled
+
+    def _fused_slots(self) -> int:
+        """Event slots of each kind per system in one fused call."""
+        return self.event_slots * max(self._samples_per_call, math.ceil(self.chunk / FUSED_SLOT_STEPS))
 
     def _fused_reads(self, yc: Tensor, yd: Tensor) -> list[Tensor]:
         """What the fused step returns at the end of a chunk: the recorded values and, in a
@@ -322,7 +329,7 @@ class Simulator:
             if fused and self.body is not None:
                 *samples, command = samples
                 self._held_command = command.clone()
-            slots = self.event_slots * (self._samples_per_call if fused else 1)
+            slots = self._fused_slots() if fused else self.event_slots
             # the most events of each kind a system had (one small op for all kinds: per chunk, it counts)
             most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
             if all(m <= slots for m in most):

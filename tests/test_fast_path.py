@@ -193,6 +193,20 @@ def test_fused_events_are_neither_lost_nor_duplicated(slots, chunk):
         assert n.tolist() == [period * k for k in range(1, int(60 // period) + 1)]
 
 
+def test_a_long_fused_chunk_has_slots_for_its_length(monkeypatch):
+    """A fused chunk of 5000 steps keeps event_slots events per 1000 steps (FUSED_SLOT_STEPS):
+    an event every 400 steps (12 or 13 a chunk, over the 4 slots of a short chunk) is kept
+    without stepping the chunk again eagerly."""
+    circuit = Circuit({"tick": Ticker(torch.tensor([400.0])), "osc": Oscillator()}, constants={"osc.f": 0.0})
+    sim = Simulator(circuit, 0.01, record=["tick.n"], every=10_000, chunk=5000, progress=False, compile="fused")
+    assert sim.chunk == 5000
+    eager = []
+    monkeypatch.setattr(Simulator, "advance", lambda *a, **k: eager.append(1) or pytest.fail("stepped eagerly"))
+    run = sim.run(circuit.initial_state(1), 100.0)
+    assert not eager
+    assert torch.as_tensor(run.events["tick.tick"].values)[:, 0].tolist() == [400.0 * k for k in range(1, 26)]
+
+
 def test_fused_float32_state():
     circuit = Circuit({"osc": Oscillator(omega=torch.tensor([1.0, 3.0]))}, constants={"osc.f": 0.0})
     state = circuit.initial_state(2, dtype=torch.float32)
