@@ -294,11 +294,7 @@ class Recorder:
 
     def sample(self, t: float, values: dict[tuple[str, str], Tensor]) -> None:
         """Write one sample (every recorded key at time ``t``)."""
-        i = self.samples
-        for key, v in values.items():
-            self.records[key][:, i] = v
-        self.records["time"][:, i] = t
-        self.samples += 1
+        self.sample_many([t], {key: v.unsqueeze(0) for key, v in values.items()})
 
     def sample_many(self, times: Sequence[float], values: dict[tuple[str, str], Tensor]) -> None:
         """Write ``len(times)`` samples at once (each value ``[S, B, ...]``, sample first)."""
