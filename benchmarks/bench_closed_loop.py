@@ -6,20 +6,30 @@ same model and batch measured in the same run.
 Both count physics steps per second over all batch elements. Raw stepping is what the body does
 without the neural circuit: :class:`mujoco.batch.Batch` stepping the model (its muscles included)
 one control step at a time with constant controls, positions and velocities computed after each
-call, as :meth:`MujocoBody.advance` does. The closed loop is :class:`~neurobody.simulator.Simulator`
-with a control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration recipes' records
-(``neurobody/experiments/robots.py``). The two alternate in short rounds, so that a shared machine's
-changing load hits both alike; the ratio is the median over rounds. Goal (issue 9): the fused
-closed loop >= 0.8 of raw physics at batch 32.
+call, on one thread per core. The closed loop is :class:`~neurobody.simulator.Simulator` with a
+control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration recipes' records
+(``neurobody/experiments/robots.py``), run on in pieces of ``--piece`` simulated seconds (one
+``Simulator.run`` each; the robot recipes run 5 s pieces). The two alternate in short rounds,
+so that a shared machine's changing load hits both alike; the ratio is the median over rounds.
+Goal (issue 9): the default closed loop >= 0.8 of raw physics at batch 32.
 
-    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--compile] [--profile] [--neural-threads 1,2]
+    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--piece 1] [--compile] [--profile]
 
-The closed loop runs eagerly and with ``Simulator(compile="fused")`` (the step as one C++ loop,
-the robot recipe's default); ``--compile`` also with ``Simulator(compile=True)`` (torch.compile
-of the neural chunk); each compiled one with its compile time (the first simulated second). ``--profile`` prints
-where the eager closed loop's time goes at batch 32 (cProfile). Torch runs with one intra-op
-thread: its OpenMP workers otherwise spin against MuJoCo's batch threads (the closed loop ran 4x
-slower with two torch threads on the 2-core machine).
+The closed loop runs in these modes:
+
+- ``eager``: the neural steps in torch, the body (its default, ``"native"`` backend) advanced
+  from Python between control steps;
+- ``fused`` (the robot recipes' default): ``Simulator(compile="fused")`` with the native backend,
+  the neural steps and the physics of many control steps in one call of one C++ loop
+  (:class:`~neurobody.fused.Coupling`), the systems split over the body's threads;
+- ``fused-batch``: the fused neural step with the ``"batch"`` backend, so that the body advances
+  from Python after each control step's call (the default before the co-simulation was fused);
+- ``compiled`` (``--compile``): ``Simulator(compile=True)``, torch.compile of the neural chunk.
+
+Each compiled mode is printed with its compile time (the first simulated second). ``--profile``
+prints where the default closed loop's time goes at batch 32 (cProfile). Torch runs with one
+intra-op thread: its OpenMP workers otherwise spin against MuJoCo's threads (the closed loop ran
+4x slower with two torch threads on the 2-core machine).
 """
 
 from __future__ import annotations
@@ -69,8 +79,9 @@ class RawStepping:
 class ClosedLoop:
     """The full architecture around ``make(batch)``, run on from where it stopped."""
 
-    def __init__(self, make, batch: int, compile: bool | str = False, threads: int = 1):
-        body = make(batch=batch)
+    def __init__(self, make, batch: int, compile: bool | str = False, backend: str = "native", piece: float = 1.0):
+        body = make(batch=batch, body_kwargs={"backend": backend})
+        self.piece = piece
         learning = torch.ones(batch, dtype=torch.float64)
         config = PaperConfig(performance="speed", tau=TAU, period=PERIOD * TAU, speed_scale=10.0, learning=learning)
         gen = torch.Generator().manual_seed(0)
@@ -85,7 +96,6 @@ class ClosedLoop:
             body=body,
             progress=False,
             compile=compile,
-            threads=threads,
         )
         self.body = body
         start = time.perf_counter()
@@ -93,11 +103,11 @@ class ClosedLoop:
         self.first_second = time.perf_counter() - start  # with compile=True: mostly compiling
 
     def rate(self, seconds: float) -> float:
-        """Physics steps per second over about ``seconds`` (whole 0.2 s pieces of simulated time)."""
+        """Physics steps per second over about ``seconds`` (whole pieces of simulated time)."""
         n, start = 0, time.perf_counter()
         while time.perf_counter() - start < seconds:
-            self.run = self.sim.run(self.run.state, 0.2, t0=self.run.t)
-            n += round(0.2 / self.body.physics_dt) * self.body.batch_size
+            self.run = self.sim.run(self.run.state, self.piece, t0=self.run.t)
+            n += round(self.piece / self.body.physics_dt) * self.body.batch_size
         return n / (time.perf_counter() - start)
 
 
@@ -112,7 +122,8 @@ def compare(raw: RawStepping, loop: ClosedLoop, rounds: int, seconds: float) -> 
 
 
 def profile(loop: ClosedLoop, duration: float) -> str:
-    """Where a closed-loop run's time goes: the body's physics, the neural steps, the rest."""
+    """Where a closed-loop run's time goes: the compiled calls (the fused loop with the physics
+    inside it, or the body's physics and the neural steps apart) and the Python around them."""
     prof = cProfile.Profile()
     prof.enable()
     loop.run = loop.sim.run(loop.run.state, duration, t0=loop.run.t)
@@ -121,12 +132,16 @@ def profile(loop: ClosedLoop, duration: float) -> str:
     stats = pstats.Stats(prof, stream=out).sort_stats("tottime")
     stats.print_stats(10)
     cumulative = {(Path(k[0]).name, k[2]): v[3] for k, v in stats.stats.items()}
-    physics = cumulative[("mujoco_body.py", "advance")]
-    neural = cumulative[("simulator.py", "advance")]
+    parts = {
+        "fused loop with the physics": cumulative.get(("simulator.py", "_coupled_chunk"), 0.0),
+        "physics (MujocoBody.advance)": cumulative.get(("mujoco_body.py", "advance"), 0.0),
+        "neural (Simulator._chunk)": cumulative.get(("simulator.py", "_chunk"), 0.0),
+    }
     total = stats.total_tt
+    listed = ", ".join(f"{k} {v:.2f} s" for k, v in parts.items() if v)
     return (
-        f"  {duration:g} s simulated in {total:.2f} s: physics (MujocoBody.advance) {physics:.2f} s, neural"
-        f" (Simulator.advance) {neural:.2f} s, the rest of the loop {total - physics - neural:.2f} s\n" + out.getvalue()
+        f"  {duration:g} s simulated in {total:.2f} s: {listed}, the rest {total - sum(parts.values()):.2f} s\n"
+        + out.getvalue()
     )
 
 
@@ -137,39 +152,37 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd closed loop")
     parser.add_argument("--batches", default="1,32")
     parser.add_argument("--bodies", default="swimmer,quadruped")
-    parser.add_argument("--profile", action="store_true", help="cProfile the eager closed loop at batch 32")
-    parser.add_argument(
-        "--neural-threads",
-        default="1",
-        help="comma list: threads the fused neural step splits the systems over (between physics calls)",
-    )
+    parser.add_argument("--profile", action="store_true", help="cProfile the default (fused) closed loop at batch 32")
+    parser.add_argument("--piece", type=float, default=1.0, help="simulated seconds per Simulator.run")
+    parser.add_argument("--modes", default="eager,fused,fused-batch", help="comma list of the closed loop's modes")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, mujoco {mujoco.__version__}, 1 torch thread, {os.cpu_count()} CPUs")
     makers = {"swimmer": swimmer_body, "quadruped": quadruped_body}
+    settings = {
+        "eager": (False, "native"),
+        "fused": ("fused", "native"),
+        "fused-batch": ("fused", "batch"),
+        "compiled": (True, "native"),
+    }
+    modes = args.modes.split(",") + (["compiled"] if args.compile else [])
     for name, make in ((n, makers[n]) for n in args.bodies.split(",")):
         for batch in (int(b) for b in args.batches.split(",")):
-            loop = ClosedLoop(make, batch)
-            raw = RawStepping(loop.body.model, batch, round(CONTROL_STEPS * DT / loop.body.physics_dt))
-            eager = compare(raw, loop, args.rounds, args.seconds)
-            line = (
-                f"{name:9s} B={batch:2d}  raw {eager['raw'] / 1e3:6.1f} k steps/s  closed loop (eager)"
-                f" {eager['loop'] / 1e3:6.1f} k steps/s  ratio {eager['ratio']:.2f}"
-            )
-            modes = [
-                (True, "fused", int(t), "fused" + ("" if t == "1" else f"x{t}")) for t in args.neural_threads.split(",")
-            ]
-            for wanted, compile, threads, label in modes + [(args.compile, True, 1, "compiled")]:
-                if wanted:
-                    compiled = ClosedLoop(make, batch, compile=compile, threads=threads)
-                    fast = compare(raw, compiled, args.rounds, args.seconds)
-                    line += (
-                        f"  | {label} {fast['loop'] / 1e3:6.1f} k steps/s ratio {fast['ratio']:.2f}"
-                        f" (first second {compiled.first_second:.0f} s)"
-                    )
-            print(line, flush=True)
-            if args.profile and batch == 32:
-                print(profile(loop, 2.0), flush=True)
+            line, raw = f"{name:9s} B={batch:2d}", None
+            for mode in modes:
+                compile, backend = settings[mode]
+                loop = ClosedLoop(make, batch, compile=compile, backend=backend, piece=args.piece)
+                if raw is None:
+                    raw = RawStepping(loop.body.model, batch, round(CONTROL_STEPS * DT / loop.body.physics_dt))
+                found = compare(raw, loop, args.rounds, args.seconds)
+                line += f"  | {mode} {found['loop'] / 1e3:6.1f} k steps/s ratio {found['ratio']:.2f}"
+                if compile:
+                    line += f" (first second {loop.first_second:.0f} s)"
+                if args.profile and batch == 32 and mode == "fused":
+                    profiled = profile(loop, 2.0)
+            print(f"{line}  | raw {found['raw'] / 1e3:6.1f} k steps/s", flush=True)
+            if args.profile and batch == 32 and "fused" in modes:
+                print(profiled, flush=True)
 
 
 if __name__ == "__main__":

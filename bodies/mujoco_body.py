@@ -17,8 +17,11 @@ twice their rest angle ``r``, pre-stretched, and one lengthens while the other s
 stiffer flexor turns the joint towards ``+r``, a stiffer extensor towards ``-r``: the pair moves
 the joint within ``theta_n +/- r``.
 
-A batch of ``B`` independent copies is stepped in C by :class:`mujoco.batch.Batch` (or, with a
-MuJoCo that lacks it, by ``mj_step(..., nstep)`` over one ``MjData`` per copy, bit-identical).
+A batch of ``B`` independent copies is stepped in C: by default (the ``"native"`` backend) by
+:mod:`bodies.mujoco_native`, one ``MjData`` per copy observed and stepped by a small C library
+that a fused simulator also calls inside its own loop, so that the physics and the neural steps
+of many control steps run in one compiled call; or by :class:`mujoco.batch.Batch`, or by
+``mj_step(..., nstep)`` from Python over one ``MjData`` per copy (bit-identical to the batch).
 """
 
 from __future__ import annotations
@@ -37,7 +40,10 @@ import torch  # noqa: E402
 from dm_control import mjcf  # noqa: E402
 from torch import Tensor  # noqa: E402
 
-from neurobody.body import BODY_OUTPUTS, ExternalBody  # noqa: E402
+from neurobody.body import BODY_OUTPUTS, CompiledBody, ExternalBody  # noqa: E402
+from neurobody.fused import compiler  # noqa: E402
+
+from .mujoco_native import NativeMuscles  # noqa: E402
 
 try:  # new in MuJoCo 4: many simulations stepped on a thread pool
     from mujoco.batch import Batch, SimulationError
@@ -53,6 +59,7 @@ __all__ = [
     "MuscleSpec",
     "MuscleMap",
     "MujocoBody",
+    "default_backend",
     "write_video",
 ]
 
@@ -231,6 +238,19 @@ def _compile(spec: mujoco.MjSpec, source: str) -> mujoco.MjModel:
         raise MJCFError(f"MuJoCo could not compile {source}:\n{err}") from err
 
 
+def default_backend() -> str:
+    """The backend of a :class:`MujocoBody` that names none: ``$NEUROBODY_MUJOCO_BACKEND`` if set,
+    else ``"native"`` where a C++ compiler is found, else ``"batch"`` (or ``"loop"`` without
+    :mod:`mujoco.batch`). Runs made before the native backend existed used ``"batch"``:
+    ``NEUROBODY_MUJOCO_BACKEND=batch`` repeats them."""
+    chosen = os.environ.get("NEUROBODY_MUJOCO_BACKEND")
+    if chosen:
+        return chosen
+    if compiler() is not None:
+        return "native"
+    return "batch" if Batch is not None else "loop"
+
+
 class _BatchBackend:
     """``B`` simulations in the state rows of a :class:`mujoco.batch.Batch`, stepped on its threads."""
 
@@ -244,6 +264,10 @@ class _BatchBackend:
 
     def reset(self) -> None:
         self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_VEL)
+
+    def command(self, act: np.ndarray, u: np.ndarray) -> None:
+        """``ctrl = tanh(u)`` on the actuators ``act`` (eq 16)."""
+        self.ctrl[:, act] = np.tanh(u)
 
     def get_state(self) -> np.ndarray:
         return self.batch.state.copy()
@@ -289,6 +313,10 @@ class _LoopBackend:
         self.ctrl[:] = 0.0
         self._pull()
 
+    def command(self, act: np.ndarray, u: np.ndarray) -> None:
+        """``ctrl = tanh(u)`` on the actuators ``act`` (eq 16)."""
+        self.ctrl[:, act] = np.tanh(u)
+
     def step(self, nstep: int) -> None:
         for d, ctrl in zip(self._datas, self.ctrl, strict=True):
             d.ctrl[:] = ctrl
@@ -314,6 +342,7 @@ class _LoopBackend:
     def _pull(self) -> None:
         for i, d in enumerate(self._datas):
             self.qpos[i], self.qvel[i], self.sensordata[i] = d.qpos, d.qvel, d.sensordata
+            self.ctrl[i] = d.ctrl
             self.site_xpos[i] = d.site_xpos
             for w in range(_DIVERGENCE_WARNINGS.start, _DIVERGENCE_WARNINGS.stop):
                 self.warnings[i, w] = d.warning[w].number
@@ -323,6 +352,39 @@ class _LoopBackend:
         mujoco.mj_copyData(data, self._model, self._datas[index])
         mujoco.mj_forward(self._model, data)
         return data
+
+
+class _NativeBackend(_LoopBackend):
+    """One ``MjData`` per simulation, observed, commanded and stepped in C on ``nthread`` threads
+    (:mod:`bodies.mujoco_native`); the fused co-simulation calls the same C per system."""
+
+    def __init__(self, model: mujoco.MjModel, nsim: int, nthread: int, body: MujocoBody):
+        super().__init__(model, nsim)
+        self.nthread = nthread
+        arrays = {
+            "act": body._act,
+            "qadr": body._qadr,
+            "dadr": body._dadr,
+            "ib_muscles": body._ib_muscles,
+            "ib_qadr": body._ib_qadr,
+            "com_cols": body._com_cols,
+            "gear": body._gear,
+            "offset": body._offset,
+            "rest": body._rest,
+            "strength": body._strength,
+            "scale": body._scale,
+            "damping": body._damping,
+            "ib_gain": body._ib_gain,
+        }
+        self.native = NativeMuscles(model, self._datas, arrays, body.k0, body.ib_kind == "force")
+
+    def command(self, act: np.ndarray, u: np.ndarray) -> None:
+        self.native.command(u)
+        self.ctrl[:, act] = [d.ctrl[act] for d in self._datas]
+
+    def step(self, nstep: int) -> None:
+        self.native.step(nstep, self.nthread)
+        self._pull()
 
 
 class MujocoBody(ExternalBody):
@@ -345,7 +407,14 @@ class MujocoBody(ExternalBody):
         root_body: the body whose subtree's centre of mass is ``com_pos``/``com_vel``; ``None``
             takes the top-level body that holds the muscle joints.
         nthread: threads of the batch (``None``: one per core, at most ``B``).
-        backend: ``"batch"`` (:class:`mujoco.batch.Batch`, default where present) or ``"loop"``.
+        backend: ``"native"`` (one ``MjData`` per copy, observed and stepped in C,
+            :mod:`bodies.mujoco_native`; needs a C++ compiler), ``"batch"``
+            (:class:`mujoco.batch.Batch`) or ``"loop"`` (one ``MjData`` per copy, stepped from
+            Python); ``None``: :func:`default_backend`.
+            Only ``"native"`` gives :meth:`compiled`, with which a fused simulator runs the
+            physics inside its own loop (``Simulator(compile="fused")``). The backends agree
+            to rounding (``ctrl = tanh(command)`` is NumPy's tanh in the first two, C's in the
+            last), so a chaotic run's details depend on the backend.
 
     Actuators the model already has keep ``ctrl = 0``. ``model`` (the compiled ``MjModel``),
     ``physics_dt``, ``muscle_names`` and ``muscle_map`` (with every default filled in) describe
@@ -377,9 +446,9 @@ class MujocoBody(ExternalBody):
             raise ValueError(f"ib must be 'tension' or 'force', got {ib!r}")
         if integrator.lower() not in _INTEGRATORS:
             raise ValueError(f"unknown integrator {integrator!r}; choose from {sorted(_INTEGRATORS)}")
-        backend = backend or ("batch" if Batch is not None else "loop")
-        if backend not in ("batch", "loop") or (backend == "batch" and Batch is None):
-            raise ValueError(f"backend must be 'loop' or (with mujoco.batch) 'batch', got {backend!r}")
+        backend = backend or default_backend()
+        if backend not in ("batch", "loop", "native") or (backend == "batch" and Batch is None):
+            raise ValueError(f"backend must be 'loop', 'native' or (with mujoco.batch) 'batch', got {backend!r}")
         self.muscle_map = muscles if isinstance(muscles, MuscleMap) else MuscleMap(tuple(muscles))
         if not len(self.muscle_map):
             raise MuscleMapError("the muscle map names no joint")
@@ -406,8 +475,11 @@ class MujocoBody(ExternalBody):
         self._init_damage()
 
         nthread = min(os.cpu_count() or 1, self.batch_size) if nthread is None else int(nthread)
+        self._compiled: tuple[int, CompiledBody] | None = None
         if backend == "batch":
             self._sim = _BatchBackend(self.model, self.batch_size, nthread)
+        elif backend == "native":
+            self._sim = _NativeBackend(self.model, self.batch_size, nthread, self)
         else:
             self._sim = _LoopBackend(self.model, self.batch_size)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
@@ -545,19 +617,56 @@ class MujocoBody(ExternalBody):
                 positive whole number of physics steps.
             BodyUnstableError: some copies diverged (MuJoCo has reset them).
         """
-        nstep = round(duration / self.physics_dt)
-        if nstep < 1 or not math.isclose(nstep * self.physics_dt, duration, rel_tol=1e-9, abs_tol=1e-12):
-            raise ValueError(
-                f"duration {duration} s is not a positive whole number of physics steps of {self.physics_dt} s"
-            )
+        nstep = self._physics_steps(duration)
         u = torch.as_tensor(command).detach().to("cpu", torch.float64).numpy()
         if u.shape != (self.batch_size, self.n_muscles):
             raise ValueError(f"command has shape {tuple(u.shape)}, expected ({self.batch_size}, {self.n_muscles})")
         if not np.isfinite(u).all():
             bad = np.flatnonzero(~np.isfinite(u).all(axis=1)).tolist()
             raise ValueError(f"command is not finite in batch elements {bad}")
-        self._sim.ctrl[:, self._act] = np.tanh(u)
+        self._sim.command(self._act, u)
         self._step_through_damage(nstep)
+
+    def _physics_steps(self, duration: float) -> int:
+        nstep = round(duration / self.physics_dt)
+        if nstep < 1 or not math.isclose(nstep * self.physics_dt, duration, rel_tol=1e-9, abs_tol=1e-12):
+            raise ValueError(
+                f"duration {duration} s is not a positive whole number of physics steps of {self.physics_dt} s"
+            )
+        return nstep
+
+    def compiled(self, duration: float) -> tuple[CompiledBody, int | None] | None:
+        """With the ``"native"`` backend, the C entry points of control steps of ``duration``
+        seconds (:class:`~neurobody.body.CompiledBody`), and how many control steps may pass
+        before the damage schedule's next change (``None``: no change ahead); else ``None``."""
+        if not isinstance(self._sim, _NativeBackend):
+            return None
+        nstep = self._physics_steps(duration)
+        if self._compiled is None or self._compiled[0] != nstep:
+            observe, act = self._sim.native.act_address(nstep)
+            body = CompiledBody(
+                observe,
+                act,
+                self._sim.native.address,
+                self._sim.native.width,
+                finish=self._finish_compiled,
+                threads=self._sim.nthread,
+                keep=(self._sim.native,),
+            )
+            self._compiled = (nstep, body)
+        upcoming = [s for s in self._damage_steps if s > self._steps]
+        return self._compiled[1], (None if not upcoming else (min(upcoming) - self._steps) // nstep)
+
+    def _finish_compiled(self, control_steps: int, failed: Tensor) -> None:
+        """After a fused call took ``control_steps`` control steps: the copies' arrays, the clock
+        and the damage schedule brought up to date; the body's error where a copy failed."""
+        self._steps += control_steps * self._compiled[0]
+        self._sim._pull()
+        bad = np.flatnonzero(failed.numpy())
+        if bad.size:
+            self._check_stable()
+            raise ValueError(f"command is not finite in batch elements {bad.tolist()}")
+        self._sync_damage()
 
     def _check_stable(self) -> None:
         warned = self._sim.warnings[:, _DIVERGENCE_WARNINGS].any(axis=1)
@@ -594,6 +703,9 @@ class MujocoBody(ExternalBody):
         float64 views of one fresh array.
         """
         n = self.n_muscles
+        if isinstance(self._sim, _NativeBackend):
+            flat = torch.from_numpy(self._sim.native.observe())
+            return dict(zip(BODY_OUTPUTS, torch.split(flat, (n, n, n, 3, 3), dim=1), strict=True))
         out = np.empty((self.batch_size, 3 * n + 6))
         length, velocity, u = self.muscle_state()
         out[:, :n], out[:, n : 2 * n] = length, velocity
@@ -705,8 +817,11 @@ class MujocoBody(ExternalBody):
         if isinstance(self._sim, _BatchBackend):  # the batch steps its own copy of the model
             self._sim.batch.expand("actuator_gainprm")[:, self._act] = self.model.actuator_gainprm[self._act]
             self._sim.batch.expand("actuator_biasprm")[:, self._act] = self.model.actuator_biasprm[self._act]
-        self._scale, self._damping = scale * strength, damping * strength
-        self._strength, self._intact_now = strength, bool((strength == 1).all())
+        # in place: the native backend reads these arrays through their addresses
+        np.multiply(scale, strength, out=self._scale)
+        np.multiply(damping, strength, out=self._damping)
+        self._strength[:] = strength
+        self._intact_now = bool((strength == 1).all())
 
     def _step_through_damage(self, nstep: int) -> None:
         """``nstep`` physics steps, split at the schedule's events so that each takes effect at its step."""

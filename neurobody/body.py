@@ -15,13 +15,15 @@ stiffness ``command`` (the alpha motor neuron's output; the body maps it to a st
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 
 from .block import Block, Port
 
-__all__ = ["BODY_OUTPUTS", "BODY_INPUT", "NativeBody", "ExternalBody", "HeldBody", "check_body_ports"]
+__all__ = ["BODY_OUTPUTS", "BODY_INPUT", "NativeBody", "ExternalBody", "CompiledBody", "HeldBody", "check_body_ports"]
 
 #: Output ports every body provides; the first three have one value per muscle.
 BODY_OUTPUTS = ("length", "velocity", "ib", "com_pos", "com_vel")
@@ -57,6 +59,38 @@ class NativeBody(Block):
     com_dim: int
 
 
+@dataclass(frozen=True)
+class CompiledBody:
+    """An external body's C entry points, so that the fused step runs the whole co-simulation
+    (the neural steps and the physics between them) in one compiled loop per call.
+
+    ``observe(context, b, out)`` (C: ``void (void**, int64_t, double*)``) writes system ``b``'s
+    body outputs (:data:`BODY_OUTPUTS` in order, flattened: ``n_outputs`` doubles);
+    ``act(context, b, command)`` (C: ``int64_t (void**, int64_t, const double*)``) advances system
+    ``b``'s body over one control step under its command (``n_muscles`` doubles) and returns 0, or
+    nonzero if the body failed (that system then stops for the rest of the call). The functions
+    of different systems may run on different threads at once. After each call the simulator
+    calls ``finish(control_steps, failed)`` (``failed [B]``: nonzero where ``act`` failed), which
+    brings the body's Python side up to date and raises the body's error for failed systems.
+
+    Args:
+        observe, act: the addresses of the two C functions.
+        context: the address passed to them.
+        n_outputs: doubles ``observe`` writes.
+        threads: threads the systems are split over (``None``: the simulator's).
+        finish: see above.
+        keep: objects that own the memory behind the addresses (kept alive with this).
+    """
+
+    observe: int
+    act: int
+    context: int
+    n_outputs: int
+    finish: Callable[[int, Tensor], None]
+    threads: int | None = None
+    keep: tuple = field(default=(), repr=False)
+
+
 class ExternalBody(ABC):
     """A body that advances itself over a control step (an external physics engine).
 
@@ -80,6 +114,14 @@ class ExternalBody(ABC):
     @abstractmethod
     def advance(self, command: Tensor, duration: float) -> None:
         """Advance every body by ``duration`` seconds under the stiffness ``command`` ``[B, N]``."""
+
+    def compiled(self, duration: float) -> tuple[CompiledBody, int | None] | None:
+        """The body's C entry points for control steps of ``duration`` seconds, and how many
+        control steps from now they may take in one call (``None``: any; fewer where the body
+        changes in between, e.g. a damage schedule); ``None`` where the body has none (the
+        default: the simulator then calls :meth:`advance` between fused neural steps). A body
+        that provides them must give the same numbers either way."""
+        return None
 
 
 class HeldBody(NativeBody):

@@ -16,7 +16,7 @@ built; a cycle among feedthrough outputs is an algebraic loop and an error.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -513,6 +513,15 @@ class Circuit(nn.Module):
                     y[s.offset : s.offset + s.size] = values[s.port].reshape(batch, s.size).t().to(y)
             out.append(y)
         return out[0], out[1]
+
+    def discrete_rows(self, block: str, ports: Sequence[str]) -> list[int]:
+        """The rows of the flat discrete state ``yd`` that hold ``block``'s state ports ``ports``,
+        in that order, each port's elements in order (where :meth:`assign` writes them)."""
+        slots = {s.port: s for s in self._disc if s.block == block}
+        missing = [p for p in ports if p not in slots]
+        if missing:
+            raise KeyError(f"block {block!r} has no discrete state port {missing[0]!r}")
+        return [slots[p].offset + k for p in ports for k in range(slots[p].size)]
 
     def input_value(self, ref: PortRef, yc: Tensor, yd: Tensor) -> Tensor:
         """The value an input port ``ref`` reads at ``(yc, yd)`` (e.g. a held body's command)."""

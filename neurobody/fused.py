@@ -22,6 +22,12 @@ one), and a step's Python control flow does not depend on tensor values.
 Events are kept as :meth:`~neurobody.simulator.Simulator.advance_loop` keeps them: the first
 ``slots`` of each kind per system and chunk, with their step index, and the count.
 
+A co-simulation with an external body that has C entry points (a
+:class:`~neurobody.body.CompiledBody`, e.g. a MuJoCo body) runs inside the same loop
+(:class:`Coupling`): before each control step the body's outputs are written into the held body's
+state, after it the command goes to the body, which advances its physics there, so that a call
+covers many control steps with no Python between them.
+
 The compiled libraries are kept by the hash of their source in ``$NEUROBODY_CACHE/fused`` (by
 default in the temporary folder), so a circuit compiles once per machine; ``$CXX`` and
 ``$NEUROBODY_CXXFLAGS`` choose the compiler and its options.
@@ -39,6 +45,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -46,9 +53,10 @@ import torch
 from torch import Tensor
 from torch.fx.experimental.proxy_tensor import make_fx
 
+from .body import CompiledBody
 from .circuit import Circuit
 
-__all__ = ["FusionError", "FusedStepper", "compiler"]
+__all__ = ["Coupling", "FusionError", "FusedStepper", "build_library", "compiler"]
 
 aten = torch.ops.aten
 
@@ -67,6 +75,18 @@ MIN_WORK_PER_THREAD = 500_000
 
 class FusionError(RuntimeError):
     """The step cannot be fused (an unsupported operation, or no C++ compiler)."""
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """An external body inside the fused loop: before every ``control_steps``-th step the body's
+    outputs (:attr:`CompiledBody.observe`) are written into the discrete state rows ``rows`` (one
+    per output, as :meth:`~neurobody.circuit.Circuit.assign` writes them); after it the held
+    body's command ``command(yc, yd) -> [B, n]`` goes to :attr:`CompiledBody.act`."""
+
+    rows: tuple[int, ...]
+    command: Callable
+    control_steps: int
 
 
 class Sym:
@@ -502,14 +522,14 @@ def _like(node, args) -> list:
     ]
 
 
-#: the compiler's options ($NEUROBODY_CXXFLAGS replaces them): IEEE arithmetic but for divisions
-#: by one value, done as products with its reciprocal (a parameter divides dozens of terms of a
-#: step; results move by rounding only: 1e-14 over 2000 steps of the paper's circuit), and no
-#: floating-point traps to preserve (which frees if-conversion). About 10-20% faster at batch 8.
-#: No contraction into fused multiply-adds: the compiler would choose them by the code around a
-#: step, so a run's numbers would depend on what it records (a replay recording other ports
-#: differed from its exploration by 1e-17); without them, no slower here
-CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-freciprocal-math", "-ffp-contract=off"]
+#: the compiler's options ($NEUROBODY_CXXFLAGS replaces them): IEEE arithmetic, with no
+#: floating-point traps to preserve (which frees if-conversion). Nothing the compiler may choose
+#: by the code around a step: no contraction into fused multiply-adds and no divisions done as
+#: products with a shared reciprocal, so that a run's numbers do not depend on what it records or
+#: on how its steps are split into calls (a replay recording other ports differed from its
+#: exploration by 1e-17 with the first, the co-simulation in one call from a control step per
+#: call by 2e-16 with the second). The reciprocals had made the step 8% faster at batch 8
+CXXFLAGS = ["-O2", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=off"]
 #: added for a step of more statements than LARGE_STEP: cheaper register allocation and no
 #: partial-redundancy elimination, which at -O2 take most of the compile (a quadruped's step of
 #: 27,000 statements: 36 s of CPU at -O2, 21 s with these)
@@ -525,8 +545,13 @@ def _cache_dir() -> Path:
     return Path(os.environ.get("NEUROBODY_CACHE", Path(tempfile.gettempdir()) / f"neurobody_{os.getuid()}")) / "fused"
 
 
-def _build(source: str) -> ctypes.CDLL:
-    """Compile ``source`` into a shared library (kept, by the hash of the source and flags)."""
+def build_library(source: str, extra_flags: Sequence[str] = ()) -> ctypes.CDLL:
+    """Compile C++ ``source`` into a shared library, kept by the hash of the source and flags in
+    ``$NEUROBODY_CACHE/fused``; ``extra_flags`` (include and library paths) follow the usual ones.
+
+    Raises:
+        FusionError: no C++ compiler, or the source did not compile (with the compiler's message).
+    """
     cxx = compiler()
     if cxx is None:
         raise FusionError("the fused step needs a C++ compiler (set $CXX): none of c++, g++, clang++ was found")
@@ -537,8 +562,9 @@ def _build(source: str) -> ctypes.CDLL:
         "-fPIC",
         "-pthread",
     ]
+    extra = list(extra_flags)
     # -march=native: the library is this machine's
-    key = hashlib.sha256((platform.node() + cxx + " ".join(flags) + source).encode()).hexdigest()[:24]
+    key = hashlib.sha256((platform.node() + cxx + " ".join(flags + extra) + source).encode()).hexdigest()[:24]
     folder = _cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"step_{key}.so"
@@ -547,7 +573,8 @@ def _build(source: str) -> ctypes.CDLL:
         src = folder / f"step_{key}.{os.getpid()}.cpp"
         src.write_text(source)
         tmp = src.with_suffix(".so")
-        done = subprocess.run([cxx, *flags, str(src), "-o", str(tmp)], capture_output=True, text=True)
+        # the extra flags (libraries) after the source, where the linker looks for what it needs
+        done = subprocess.run([cxx, *flags, str(src), "-o", str(tmp), *extra], capture_output=True, text=True)
         if done.returncode:
             raise FusionError(f"compiling the fused step failed ({cxx}):\n{done.stderr[-4000:]}")
         os.replace(tmp, lib)
@@ -566,7 +593,7 @@ class FusedStepper:
         yc, yd: an example state ``[D, B]`` (its dtype is the compiled one).
         event_names: the events the step returns, in this order.
         slots: events of each kind kept per system and chunk.
-        dt: the step (for the step times ``t0 + i * dt``).
+        dt: the step (for the step times ``t0 + (offset + i) * dt``, ``i`` the step of a call).
         samples: samples recorded per call. 1: the recorded ports at the end of the chunk
             (``[B, *shape]`` each). More: the ports after every ``every``-th step of the
             chunk, counted from ``skip`` steps before its start (``[samples, B, *shape]``
@@ -574,7 +601,11 @@ class FusedStepper:
             many samples and the Python between calls is paid once for all of them.
         every: steps between samples (with ``samples`` > 1).
         threads: threads the systems are split over in each call (``None``: torch's intra-op
-            threads, :func:`torch.get_num_threads`, at the call); the numbers do not depend on it.
+            threads, :func:`torch.get_num_threads`, at the call; with a body, the body's); the
+            numbers do not depend on it.
+        coupling: run an external body inside the loop (:class:`Coupling`); each call then takes
+            its :class:`~neurobody.body.CompiledBody` and ``n`` must be a whole number of
+            control steps.
 
     Raises:
         FusionError: the step uses an operation the fusion does not support, or no C++ compiler.
@@ -593,12 +624,14 @@ class FusedStepper:
         samples: int = 1,
         every: int = 1,
         threads: int | None = None,
+        coupling: Coupling | None = None,
     ) -> None:
         if int(samples) < 1 or int(every) < 1:
             raise ValueError(f"samples and every must be >= 1, got samples={samples}, every={every}")
         if threads is not None and int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self.samples, self.every = int(samples), int(every)
+        self.coupling = coupling
         self.threads = None if threads is None else int(threads)
         self.circuit = circuit
         self.names = list(event_names)
@@ -637,9 +670,14 @@ class FusedStepper:
             with _buffers(circuit, buffers):
                 return tuple(read(yc, yd))
 
+        def traced_command(yc, yd, *buffers):
+            with _buffers(circuit, buffers):
+                return (coupling.command(yc, yd),)
+
         try:
             g_step = make_fx(traced_step, tracing_mode="fake")(yc1, yd1, t, *one)
             g_read = make_fx(traced_read, tracing_mode="fake")(yc1, yd1, *one)
+            g_command = make_fx(traced_command, tracing_mode="fake")(yc1, yd1, *one) if coupling else None
         except Exception as error:  # a data-dependent branch, an op fake tensors cannot run
             raise FusionError(f"the step could not be traced for fusion: {type(error).__name__}: {error}") from error
         outs = _outputs(g_step)
@@ -660,11 +698,11 @@ class FusedStepper:
             self.real_sizes[v_type] = self.real_sizes.get(v_type, 0) + self.slots * width
         per_sample = sum(math.prod(s) for s in self.read_shapes)
         self.real_sizes[self.dtype] = self.real_sizes.get(self.dtype, 0) + self.samples * per_sample
-        source = self._source(g_step, g_read, yc1, yd1, one, dt)
+        source = self._source(g_step, g_read, g_command, yc1, yd1, one, dt)
         self.source = source
         #: statements per step of one system (the work a call's threads share)
         self.statements = max(1, source.count(";"))
-        self.lib = _build(source)
+        self.lib = build_library(source)
         self.fn = self.lib.nb_chunk
         self.fn.restype = None
         self.fn.argtypes = [
@@ -673,11 +711,12 @@ class FusedStepper:
             ctypes.c_int64,
             ctypes.c_double,
             ctypes.c_int64,
+            ctypes.c_int64,
             ctypes.POINTER(ctypes.c_void_p),
         ]
         self.refresh()
 
-    def _source(self, g_step, g_read, yc1, yd1, buffers, dt: float) -> str:
+    def _source(self, g_step, g_read, g_command, yc1, yd1, buffers, dt: float) -> str:
         T = _CTYPES[self.dtype]
         em = _Emitter("v")
         prologue, per_system = [], []
@@ -739,7 +778,10 @@ class FusedStepper:
             flat = out.reshape(-1)
             samples += [f"out[{k}][(s * B + b) * {flat.size} + {j}] = {_c(v)};" for j, v in enumerate(flat)]
         read = em_read.live([x for o in read_outs for x in o.reshape(-1)]) + samples
-        if self.samples > 1:
+        observe, act, body_decl, body_store = self._coupling_code(
+            g_command, inputs, dc, dd, first_event, n_reads=len(read_outs)
+        )
+        if self.samples > 1 or self.coupling is not None:
             # inside the step loop, after the state is updated: step skip + i + 1 is due
             in_loop = [
                 f"if ((skip + i + 1) % {self.every} == 0) {{",
@@ -756,24 +798,27 @@ class FusedStepper:
             # args: the state (yc then yd, [D, B] each), the finite flag, the buffers, the events, the samples
             # systems b_lo..b_hi-1; each writes only its own state, events and samples
             "static void nb_range(int64_t B, int64_t b_lo, int64_t b_hi, int64_t n, int64_t skip, double t0,",
-            "                     void** args, bool* finite_out) {",
+            "                     int64_t offset, void** args, bool* finite_out) {",
             f"  {T}* yc = ({T}*)args[0];",
             f"  {T}* yd = yc + {dc} * B;",
             f"  void** ev = args + {first_event};",
             f"  {T}** out = ({T}**)(args + {first_event + slot * n_ev});",
             "  bool all_finite = true;",
-            *("  " + x for x in prologue + ev_decl),
+            *("  " + x for x in prologue + ev_decl + body_decl),
             "  for (int64_t b = b_lo; b < b_hi; ++b) {",
             *("    " + x for x in per_system),
             *(f"    {T} yc{k} = yc[{k} * B + b];" for k in range(dc)),
             *(f"    {T} yd{k} = yd[{k} * B + b];" for k in range(dd)),
             *(f"    int64_t e{k}_n = 0;" for k in range(n_ev)),
+            *(["    int64_t failed_at = 0;"] if self.coupling is not None else []),
             "    for (int64_t i = 0; i < n; ++i) {",
-            # t0 + i * dt as advance computes it (an int to double, then one product)
-            f"      const double t = t0 + (double)i * {dt!r};",
-            *("      " + x for x in body + events + assign + in_loop),
+            *("      " + x for x in observe),
+            # the time of the run's step offset + i from its start t0 (an int to double, then one
+            # product), whatever the calls the run is split into
+            f"      const double t = t0 + (double)(offset + i) * {dt!r};",
+            *("      " + x for x in body + events + assign + in_loop + act),
             "    }",
-            *("    " + x for x in ev_store),
+            *("    " + x for x in ev_store + body_store),
             *(f"    yc[{k} * B + b] = yc{k};" for k in range(dc)),
             *(f"    yd[{k} * B + b] = yd{k};" for k in range(dd)),
             *(
@@ -785,15 +830,19 @@ class FusedStepper:
             "  *finite_out = all_finite;",
             "}",
             # the systems split over `threads` threads (this one among them), joined before return
-            'extern "C" void nb_chunk(int64_t B, int64_t n, int64_t skip, double t0, int64_t threads, void** args) {',
+            'extern "C" void nb_chunk(int64_t B, int64_t n, int64_t skip, double t0, int64_t offset,'
+            " int64_t threads, void** args) {",
             "  const int64_t k = threads < 1 ? 1 : (threads > B ? B : threads);",
             "  std::vector<char> ok(k, 1);",
             "  std::vector<std::thread> pool;",
             "  for (int64_t j = 1; j < k; ++j)",
-            "    pool.emplace_back([=, &ok] { bool f; nb_range(B, j * B / k, (j + 1) * B / k, n, skip, t0, args, &f);"
-            " ok[j] = f; });",
+            "    pool.emplace_back([=, &ok] {",
+            "      bool f;",
+            "      nb_range(B, j * B / k, (j + 1) * B / k, n, skip, t0, offset, args, &f);",
+            "      ok[j] = f;",
+            "    });",
             "  bool f0;",
-            "  nb_range(B, 0, B / k, n, skip, t0, args, &f0);",
+            "  nb_range(B, 0, B / k, n, skip, t0, offset, args, &f0);",
             "  ok[0] = f0;",
             "  for (auto& th : pool) th.join();",
             "  bool all = true;",
@@ -802,6 +851,41 @@ class FusedStepper:
             "}",
         ]
         return "\n".join(lines) + "\n"
+
+    def _coupling_code(self, g_command, inputs, dc: int, dd: int, first_event: int, n_reads: int) -> tuple:
+        """The co-simulation's code (:class:`Coupling`): the body's outputs into the held rows at
+        the start of each control step, the command to the body at its end (a system whose body
+        fails stops, ``failed_at`` its step + 1), their declarations and the failure's store."""
+        if self.coupling is None:
+            return [], [], [], []
+        T, c = _CTYPES[self.dtype], self.coupling
+        em = _Emitter("k")
+        yc_k = np.array([Sym(f"yc{k}", self.dtype) for k in range(dc)], dtype=object).reshape(dc, 1)
+        yd_k = np.array([Sym(f"yd{k}", self.dtype) for k in range(dd)], dtype=object).reshape(dd, 1)
+        command = _Lowering(g_command, em).run([yc_k, yd_k, *inputs])[0].reshape(-1)
+        # the body's pointers follow the samples: observe, act, its context, the failures [B]
+        base = first_event + 4 * len(self.names) + n_reads
+        decl = [
+            f"auto body_observe = (void (*)(void**, int64_t, double*))args[{base}];",
+            f"auto body_act = (int64_t (*)(void**, int64_t, const double*))args[{base + 1}];",
+            f"void** body = (void**)args[{base + 2}];",
+            f"int64_t* failed = (int64_t*)args[{base + 3}];",
+        ]
+        observe = [
+            f"if (i % {c.control_steps} == 0) {{",
+            f"  double obs[{len(c.rows)}];",
+            "  body_observe(body, b, obs);",
+            *(f"  yd{r} = ({T})obs[{j}];" for j, r in enumerate(c.rows)),
+            "}",
+        ]
+        act = [
+            f"if ((i + 1) % {c.control_steps} == 0) {{",
+            *("  " + x for x in em.live(list(command))),
+            f"  const double cmd[{command.size}] = {{{', '.join(f'(double){_c(v)}' for v in command)}}};",
+            "  if (body_act(body, b, cmd)) { failed_at = i + 1; break; }",
+            "}",
+        ]
+        return observe, act, decl, ["failed[b] = failed_at;"]
 
     def fits(self, yc: Tensor, yd: Tensor) -> bool:
         """Whether this compiled step runs the state ``(yc, yd)``: its dtype and batch size (which
@@ -842,18 +926,34 @@ class FusedStepper:
             count = ints[start : start + batch]
             steps = ints[start + batch : start + (1 + slots) * batch].view(slots, batch)
             events[name] = (count, steps, take(t_type, (slots, batch)), take(v_type, (slots, batch, width)))
-        lead = (self.samples, batch) if self.samples > 1 else (batch,)
+        lead = (self.samples, batch) if self.samples > 1 or self.coupling is not None else (batch,)
         samples = tuple(take(self.dtype, (*lead, *s)) for s in self.read_shapes)
         pointers = [ints.data_ptr()] + [x.data_ptr() for e in events.values() for x in e]
         pointers += [x.data_ptr() for x in samples]
         views = (state[: dc * batch].view(dc, batch), state[dc * batch :].view(dd, batch))
-        return state, views, events, samples, ints[0], pointers
+        failed = torch.zeros(batch, dtype=torch.int64)
+        return state, views, events, samples, ints[0], pointers, failed
 
-    def __call__(self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor, skip: int = 0) -> tuple:
+    def __call__(
+        self,
+        yc: Tensor,
+        yd: Tensor,
+        t0: Tensor,
+        n: Tensor,
+        skip: int = 0,
+        body: CompiledBody | None = None,
+        offset: int = 0,
+    ) -> tuple:
         """The signature and results of :meth:`~neurobody.simulator.Simulator.advance_loop`, in
         buffers kept between calls: two sets, used in turn, so that the results of a call (the
         state it started from, too) stay valid until the next but one. ``skip``: the steps
-        since the last sample before the chunk (``samples`` > 1)."""
+        since the last sample before the chunk (``samples`` > 1). ``offset``: the steps from
+        ``t0`` to the chunk's first (a run passes its start and its steps so far, so that its
+        step times do not depend on how it is split into calls). With a :class:`Coupling`,
+        ``body`` is the body to run, and a sixth result ``failed [B]`` is nonzero (the step + 1)
+        where the body failed."""
+        if (self.coupling is None) != (body is None):
+            raise ValueError("a body is passed exactly when the stepper was built with a coupling")
         if self.samples > 1 and (int(skip) + int(n)) // self.every > self.samples:
             raise ValueError(f"{n} steps after {skip} hold more than the {self.samples} samples of a call")
         if yc.dtype != self.dtype or yd.dtype != self.dtype:
@@ -863,13 +963,23 @@ class FusedStepper:
             self._results = [self._outputs(batch), self._outputs(batch)]
         # write into the buffer the input does not live in
         side = 1 if yc.data_ptr() == self._results[0][0].data_ptr() else 0
-        state, (yc_out, yd_out), events, samples, finite, pointers = self._results[side]
+        state, (yc_out, yd_out), events, samples, finite, pointers, failed = self._results[side]
         torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
         args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
-        threads = torch.get_num_threads() if self.threads is None else self.threads
-        # a thread is started per call: only where it gets enough work to pay for its start
-        threads = max(1, min(threads, batch * int(n) * self.statements // MIN_WORK_PER_THREAD))
-        self.fn(batch, int(n), int(skip), float(t0), threads, (ctypes.c_void_p * len(args))(*args))
+        threads = self.threads
+        if body is not None:
+            if int(n) % self.coupling.control_steps:
+                raise ValueError(f"{n} steps are not whole control steps of {self.coupling.control_steps}")
+            args += [body.observe, body.act, body.context, failed.data_ptr()]
+            # the physics between the neural steps is the work: every thread gets plenty
+            threads = min(batch, threads or body.threads or torch.get_num_threads())
+        else:
+            threads = torch.get_num_threads() if threads is None else threads
+            # a thread is started per call: only where it gets enough work to pay for its start
+            threads = max(1, min(threads, batch * int(n) * self.statements // MIN_WORK_PER_THREAD))
+        self.fn(batch, int(n), int(skip), float(t0), int(offset), threads, (ctypes.c_void_p * len(args))(*args))
+        if body is not None:
+            return yc_out, yd_out, events, samples, finite, failed
         return yc_out, yd_out, events, samples, finite
 
 

@@ -28,9 +28,9 @@ from torch._higher_order_ops.while_loop import while_loop
 from tqdm.auto import tqdm
 
 from .block import Event
-from .body import BODY_INPUT, ExternalBody, HeldBody
+from .body import BODY_INPUT, BODY_OUTPUTS, ExternalBody, HeldBody
 from .circuit import Circuit, PortRef, batch_of
-from .fused import FusedStepper, FusionError
+from .fused import Coupling, FusedStepper, FusionError
 from .integrators import get_integrator
 from .recording import Recorder, Run, largest_divisor_at_most, n_samples
 from .versioning import RunMismatchError, circuit_hash, differences
@@ -88,7 +88,12 @@ class Simulator:
             :class:`~neurobody.body.HeldBody` block ``body_block`` and held while the circuit
             takes ``control_steps`` steps of ``dt``; then the body advances over the control
             step under the command the held body reads. ``every`` must be a multiple of
-            ``control_steps``. The body's own state is not part of a saved run.
+            ``control_steps``. The body's own state is not part of a saved run. With
+            ``compile="fused"`` and a body that has C entry points
+            (:meth:`~neurobody.body.ExternalBody.compiled`, e.g. a MuJoCo body's ``"native"``
+            backend), one call of the C++ loop runs ``chunk // every`` samples' worth of
+            control steps (at most :data:`MAX_SAMPLES_PER_CALL`), the body's physics
+            included, with the same numbers.
         body_block: the circuit's held-body block.
         control_steps: neural steps per control step (with ``body``).
         threads: threads the fused step splits the systems over (``None``: torch's intra-op
@@ -148,6 +153,11 @@ class Simulator:
             self._samples_per_call = min(int(chunk) // self.every, MAX_SAMPLES_PER_CALL)
             self.chunk = self._samples_per_call * self.every
         self._compiled = None
+        #: the fused co-simulation (physics inside the loop) and the steps of one of its calls
+        self._coupled: FusedStepper | None = None
+        self._coupled_steps = 0
+        #: steps up to which the co-simulation runs a control step per call (events overflowed)
+        self._separate_until = 0
         # the fused step also reads the held body's command at the end of a chunk (an eager
         # evaluation of the circuit costs a millisecond, a control step's worth of neural steps)
         self._held_command: Tensor | None = None
@@ -162,6 +172,8 @@ class Simulator:
                     f"control_steps must be >= 1 and divide every={self.every}, got control_steps={control_steps}"
                 )
             self.chunk = int(control_steps)
+            if compile == "fused":
+                self._coupled_steps = min(max(1, int(chunk) // self.every), MAX_SAMPLES_PER_CALL) * self.every
 
     # -- the pure stepping functions ------------------------------------------------------------
     def step(self, yc: Tensor, yd: Tensor, t: Tensor | float) -> tuple[Tensor, Tensor, dict[str, Event]]:
@@ -296,9 +308,72 @@ class Simulator:
             self._compiled = torch.compile(fn, dynamic=False, options=options)
         return self._compiled
 
-    def _fused_slots(self) -> int:
-        """Event slots of each kind per system in one fused call."""
-        return self.event_slots * max(self._samples_per_call, math.ceil(self.chunk / FUSED_SLOT_STEPS))
+    def _fused_slots(self, coupled: bool = False) -> int:
+        """Event slots of each kind per system in one fused call (of the co-simulation)."""
+        steps, samples = (self._coupled_steps, self._coupled_steps // self.every) if coupled else (self.chunk, 1)
+        return self.event_slots * max(samples, self._samples_per_call, math.ceil(steps / FUSED_SLOT_STEPS))
+
+    def _coupled_stepper(self, yc: Tensor, yd: Tensor) -> FusedStepper | None:
+        """The fused co-simulation, built on first use; ``None`` where the step cannot be fused."""
+        if self._coupled is None or not self._coupled.fits(yc, yd):
+            coupling = Coupling(
+                tuple(self.circuit.discrete_rows(self._command.block, BODY_OUTPUTS)),
+                lambda yc, yd: self.circuit.input_value(self._command, yc, yd),
+                self.chunk,
+            )
+            try:
+                self._coupled = FusedStepper(
+                    self.step,
+                    lambda yc, yd: list(self.circuit.read(self.record_keys, yc, yd).values()),
+                    self.circuit,
+                    yc,
+                    yd,
+                    list(self._event_specs),
+                    self._fused_slots(coupled=True),
+                    self.dt,
+                    samples=self._coupled_steps // self.every,
+                    every=self.every,
+                    threads=self.threads,
+                    coupling=coupling,
+                )
+            except FusionError as error:
+                warnings.warn(f"{error}; the body advances between fused neural steps instead", stacklevel=3)
+                self._coupled_steps = 0
+                return None
+        return self._coupled
+
+    def _coupled_chunk(self, yc: Tensor, yd: Tensor, t0: float, done: int, steps: int, skip: int):
+        """A call of the fused co-simulation from step ``done``: its steps, the new state, the
+        event rows, the samples (``[S, B, ...]``) and whether the state stayed finite; ``None``
+        where it does not apply (no C body, a body change within the next control step, or a
+        stretch whose events overflowed the slots: it runs a control step per call)."""
+        if not self._coupled_steps or done < self._separate_until:
+            return None
+        found = self.body.compiled(self.chunk * self.dt)
+        stepper = self._coupled_stepper(yc, yd) if found is not None else None
+        if stepper is None:
+            return None
+        body, acts = found
+        n = min(self._coupled_steps - skip, steps - done) // self.chunk * self.chunk
+        if acts is not None:
+            n = min(n, acts * self.chunk)
+        if n < self.chunk:
+            return None
+        saved = self.body.get_state()  # to step again if the events overflow their slots
+        yc_new, yd_new, events, samples, finite, failed = stepper(
+            yc, yd, torch.tensor(t0, dtype=torch.float64), torch.tensor(n, dtype=torch.int64), skip, body, done
+        )
+        if not bool(finite):
+            return n, yc_new, yd_new, [], None, finite
+        body.finish(n // self.chunk, failed)
+        most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
+        if any(m > stepper.slots for m in most):
+            self.body.set_state(saved)
+            self._separate_until = done + n
+            return None
+        happened = {name: e for (name, e), m in zip(events.items(), most, strict=True) if m}
+        read = dict(zip(self._keys, samples, strict=True))
+        return n, yc_new, yd_new, self._loop_rows(happened, yc.shape[-1]), read, finite
 
     def _fused_reads(self, yc: Tensor, yd: Tensor) -> list[Tensor]:
         """What the fused step returns at the end of a chunk: the recorded values and, in a
@@ -312,11 +387,13 @@ class Simulator:
             return self._held_command
         return self.circuit.input_value(self._command, yc, yd)
 
-    def _chunk(self, yc: Tensor, yd: Tensor, t_start: float, n: int, skip: int = 0) -> tuple:
+    def _chunk(self, yc: Tensor, yd: Tensor, t0: float, done: int, n: int, skip: int = 0) -> tuple:
         """One chunk of ``n`` steps: the new state, the event rows ``(name, batch, time, values)``
         in step order (then batch order), the recorded values at the end (``None``: not read;
         with several samples per call, each value ``[S, B, ...]`` holding the chunk's samples,
-        ``skip`` steps after the last one before it) and whether the state stayed finite."""
+        ``skip`` steps after the last one before it) and whether the state stayed finite. The
+        chunk starts ``done`` steps after the run's start ``t0``."""
+        t_start = t0 + done * self.dt
         t = torch.tensor(t_start, dtype=torch.float64)
         self._held_command = None
         if self.loop:
@@ -324,7 +401,9 @@ class Simulator:
             fused = isinstance(advance, FusedStepper)
             steps = torch.tensor(n, dtype=torch.int64)
             yc_new, yd_new, events, samples, finite = (
-                advance(yc, yd, t, steps, skip) if fused else advance(yc, yd, t, steps)
+                advance(yc, yd, torch.tensor(t0, dtype=torch.float64), steps, skip, None, done)
+                if fused
+                else advance(yc, yd, t, steps)
             )
             if fused and self.body is not None:
                 *samples, command = samples
@@ -342,14 +421,14 @@ class Simulator:
             yc_new, yd_new, events, finite = unrolled(yc, yd, t, n)
             return yc_new, yd_new, self._unrolled_rows(events), None, finite
         # a chunk of several samples: in pieces that end where samples are due, each one read
-        rows, reads, done, finite = [], [], 0, torch.tensor(True)
-        while done < n:
-            k = min(self.every - (skip + done) % self.every, n - done)
-            yc, yd, events, ok = unrolled(yc, yd, torch.tensor(t_start + done * self.dt, dtype=torch.float64), k)
+        rows, reads, moved, finite = [], [], 0, torch.tensor(True)
+        while moved < n:
+            k = min(self.every - (skip + moved) % self.every, n - moved)
+            yc, yd, events, ok = unrolled(yc, yd, torch.tensor(t_start + moved * self.dt, dtype=torch.float64), k)
             rows += self._unrolled_rows(events)
             finite = finite & ok
-            done += k
-            if (skip + done) % self.every == 0:
+            moved += k
+            if (skip + moved) % self.every == 0:
                 reads.append(self._read(yc, yd))
         read = {key: torch.stack([r[key] for r in reads]) for key in self._keys} if reads else None
         return yc, yd, rows, read, finite
@@ -494,23 +573,29 @@ class Simulator:
         )
         try:
             while done < steps:
-                n = min(self.chunk, steps - done)
                 skip = done % self.every
-                due = (skip + n) // self.every  # samples in this chunk
                 t_start = t0 + done * self.dt
-                if self.body is not None:
-                    yc, yd = self.circuit.assign(yc, yd, self._command.block, self.body.observe())
-                yc_new, yd_new, rows, samples, finite = self._chunk(yc, yd, t_start, n, skip)
-                if not bool(finite):
-                    self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done)
-                if self.body is not None:
-                    # a body that fails here leaves the last state at t_start, where the records end
-                    self.body.advance(self._command_value(yc_new, yd_new), n * self.dt)
+                # a body that fails in a chunk leaves the last state at t_start, where the records end
+                coupled = self._coupled_chunk(yc, yd, t0, done, steps, skip) if self.body is not None else None
+                if coupled is not None:
+                    n, yc_new, yd_new, rows, samples, finite = coupled
+                    if not bool(finite):
+                        self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done, n)
+                else:
+                    n = min(self.chunk, steps - done)
+                    if self.body is not None:
+                        yc, yd = self.circuit.assign(yc, yd, self._command.block, self.body.observe())
+                    yc_new, yd_new, rows, samples, finite = self._chunk(yc, yd, t0, done, n, skip)
+                    if not bool(finite):
+                        self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done, n)
+                    if self.body is not None:
+                        self.body.advance(self._command_value(yc_new, yd_new), n * self.dt)
+                due = (skip + n) // self.every  # samples in this chunk
                 yc, yd = yc_new, yd_new
                 done += n
                 for name, b_idx, t, v in rows:
                     recorder.events(name, b_idx, t, v)
-                if due and samples is not None and self._samples_per_call > 1:
+                if due and samples is not None and (self._samples_per_call > 1 or coupled is not None):
                     first = done - n - skip + self.every
                     times = [t0 + (first + j * self.every) * self.dt for j in range(due)]
                     recorder.sample_many(times, {k: v[:due] for k, v in samples.items()})
@@ -557,10 +642,10 @@ class Simulator:
                 fused.refresh()  # the run's circuit.to() may have replaced buffers
         return {name: spec[0] for name, spec in self._event_specs.items()}
 
-    def _fail(self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int) -> None:
+    def _fail(self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int, n: int) -> None:
         where = self.circuit.locate_nonfinite(yc_bad, yd_bad)
         key, elems = where if where is not None else ("?", [])
-        t_end = t_start + self.chunk * self.dt
+        t_end = t_start + n * self.dt
         run = recorder.result(self.circuit.to_tensordict(yc, yd), t_start, done, False)
         saved = (
             f"; recorded data and the last finite state (t={t_start:g}) are in {recorder.path}" if recorder.path else ""

@@ -183,14 +183,19 @@ def test_batch_equals_single_runs(make):
     def commands(t):
         return amps * np.sin(2 * math.pi * t + phases)
 
-    batched = drive(make(batch=3), commands, 1.0)[-1]
-    for i in range(3):
-        single = drive(make(batch=1), lambda t, i=i: commands(t)[i : i + 1], 1.0)[-1]
-        for key in BODY_OUTPUTS:
-            torch.testing.assert_close(batched[key][i : i + 1], single[key], rtol=0, atol=0)
+    ends = {}
+    for backend in ("native", "batch"):
+        batched = ends[backend] = drive(make(batch=3, body_kwargs={"backend": backend}), commands, 1.0)[-1]
+        for i in range(3):
+            one = make(batch=1, body_kwargs={"backend": backend})
+            single = drive(one, lambda t, i=i: commands(t)[i : i + 1], 1.0)[-1]
+            for key in BODY_OUTPUTS:
+                torch.testing.assert_close(batched[key][i : i + 1], single[key], rtol=0, atol=0)
     looped = drive(make(batch=3, body_kwargs={"backend": "loop"}), commands, 1.0)[-1]
     for key in BODY_OUTPUTS:
-        torch.testing.assert_close(batched[key], looped[key], rtol=0, atol=0)
+        torch.testing.assert_close(ends["batch"][key], looped[key], rtol=0, atol=0)
+        # the native backend's tanh is C's, the others' NumPy's: the same to rounding
+        torch.testing.assert_close(ends["native"][key], looped[key], rtol=0, atol=1e-12)
 
 
 def test_reset_restores_the_initial_state():
