@@ -179,9 +179,12 @@ def test_recipe_summary_holds_the_statistics(tmp_path, monkeypatch):
     assert sum(summary["stall"]["basic"]["mu_fraction"].values()) == pytest.approx(1.0)
     for name in ("fig11_histograms_ci.png", "stall.png"):
         assert (out / name).stat().st_size > 0
+    tables = (out / "statistics.md").read_text()
+    assert "| visits above per system |" in tables and "| learning, duration (s) |" in tables
     module.main(["--analyse", str(out)])  # the statistics computed again from the saved records
     again = json.loads((out / "statistics.json").read_text())
     saved = json.loads((out / "summary.json").read_text())
     assert again == {"seed_statistics": saved["seed_statistics"], "stall": saved["stall"]}
+    assert (out / "statistics.md").read_text() == tables
     with pytest.raises(SystemExit):
         module.main(["--stroke-filter", "-1", "--out", str(tmp_path / "bad")])

@@ -111,6 +111,7 @@ __all__ = [
     "robot_parser",
     "robot_settings",
     "statistics_lines",
+    "statistics_tables",
     "trot_phases",
 ]
 
@@ -611,6 +612,44 @@ def statistics_lines(statistics: dict, stall: dict) -> list[str]:
     return lines
 
 
+def statistics_tables(statistics: dict, stall: dict) -> str:
+    """:func:`statistics_lines` as Markdown tables (what ``statistics.md`` holds): the E > 0.6
+    measures, Figure 11's histograms with their 95% intervals, and the stall diagnosis."""
+
+    def cell(c: dict) -> str:
+        return f"{c['value']:.3g} [{c['low']:.3g}, {c['high']:.3g}]"
+
+    high = statistics["high_E"]
+    out = [f"| E > {high['threshold']:g} | basic | learning | learning - basic | p |", "|---|---|---|---|---|"]
+    for name, c in high.items():
+        if name != "threshold":
+            cells = [cell(c["basic"]), cell(c["learning"]), cell(c["difference"]), f"{c['p_value']:.3g}"]
+            out.append(f"| {name} | " + " | ".join(cells) + " |")
+    bins = statistics["bins"][:-1]
+    kinds = list(statistics["histograms"])
+    out += ["", "| visits per bin of max E | " + " | ".join(f"{b:.1f}" for b in bins) + " |"]
+    out.append("|---|" + "---|" * len(bins))
+    for what, label in (("counts", ""), ("durations_s", ", duration (s)")):
+        for kind in kinds:
+            h = statistics["histograms"][kind][what]
+            cells = [f"{v:.0f} [{lo:.0f}, {hi:.0f}]" for v, lo, hi in zip(h["value"], h["low"], h["high"], strict=True)]
+            out.append(f"| {kind}{label} | " + " | ".join(cells) + " |")
+    out += [
+        "",
+        "| stall | ripple (median, p10-p90) | E/E_d median | time E >= E_d | E_d / peak E | mu < 0.001 |"
+        " 0.001 <= mu < 0.05 | mu >= 0.05 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for kind, d in stall.items():
+        r, f = d["ripple"], d["mu_fraction"]
+        out.append(
+            f"| {kind} | +-{r['median']:.3f} ({r['p10']:.3f}-{r['p90']:.3f}) | {d['E_over_Ed']['median']:.3f} |"
+            f" {d['E_over_Ed']['fraction_at_or_above_1']:.3f} | {d['Ed_over_peak_E']['median']:.3f} |"
+            f" {f['stable']:.3f} | {f['stall_band']:.3f} | {f['exploring']:.3f} |"
+        )
+    return "\n".join(out) + "\n"
+
+
 def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExploration:
     """The exploration of ``robot`` with and without reflex learning, its visits, and replays of
     the best and a medium behaviour; writes ``out / "exploration" / "records"`` and (with
@@ -744,8 +783,9 @@ def plot_robot_figures(result: RobotExploration, out: Path) -> None:
 def analyse_run(robot: Robot, folder: Path) -> dict:
     """The statistics of a finished exploration in ``folder`` (its ``summary.json`` and
     ``exploration/records``) computed again, as :func:`explore_robot` computes them: writes
-    ``statistics.json`` (``seed_statistics`` and ``stall``), ``fig11_histograms_ci.png`` and
-    ``stall.png`` into ``folder`` and returns what it wrote."""
+    ``statistics.json`` (``seed_statistics`` and ``stall``), ``statistics.md`` (the same as
+    tables), ``fig11_histograms_ci.png`` and ``stall.png`` into ``folder`` and returns what it
+    wrote."""
     folder = Path(folder)
     summary = json.loads((folder / "summary.json").read_text())
     if summary["robot"] != robot.name:
@@ -755,6 +795,7 @@ def analyse_run(robot: Robot, folder: Path) -> dict:
     statistics, stall = _statistics(records, _visits(robot, records, period), period)
     out = {"seed_statistics": statistics, "stall": stall}
     (folder / "statistics.json").write_text(json.dumps(strict_json(out), indent=1))
+    (folder / "statistics.md").write_text(statistics_tables(statistics, stall))
     tag = f"{robot.name}, {records.batch_size[0]} systems x {float(records['time'][0, -1]):g} s"
     _plot_statistics(records, statistics, period, folder, tag)
     return out
@@ -879,6 +920,7 @@ def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None 
     result = explore_robot(robot, settings, out)
     plot_robot_figures(result, out)
     result.save(out / "summary.json")
+    (out / "statistics.md").write_text(statistics_tables(result.seed_statistics, result.stall))
     best = result.best_E_in_a_visit
     print(
         f"{robot.name}: {settings.seeds} systems over {result.simulated_time_s:g} s; best E in a visit: basic "
