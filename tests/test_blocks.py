@@ -243,14 +243,19 @@ def test_bifurcation_z_and_mu():
         assert d[k, 0].item() == pytest.approx((g - float(mu[k])) / PERIOD, abs=1e-12)
 
 
+@pytest.mark.parametrize("ratio", [None, 25.0])
 @pytest.mark.parametrize("rule", ["text", "printed"])
-def test_bifurcation_ed_rules(rule):
+def test_bifurcation_ed_rules(rule, ratio):
+    """Eq (10): tau_d is tau_E in the fast direction and ed_ratio tau_E (5 as printed) in the slow
+    one, the fall under the text's reading and the rise under the printed Heaviside."""
     tau_e = torch.tensor([10.0, 20.0], dtype=F64)
-    ctrl = BifurcationController(tau_e=tau_e, ed_rule=rule)
+    kwargs = {} if ratio is None else {"ed_ratio": ratio}
+    ctrl = BifurcationController(tau_e=tau_e, ed_rule=rule, **kwargs)
     state = {"mu": torch.zeros(2, 1, dtype=F64), "E_d": torch.full((2, 1), 0.5, dtype=F64)}
     rising = ctrl.derivative(state, {"E": torch.full((2, 1), 1.0, dtype=F64)})["E_d"][:, 0]
     falling = ctrl.derivative(state, {"E": torch.full((2, 1), 0.2, dtype=F64)})["E_d"][:, 0]
-    up, down = (1.0, 5.0) if rule == "text" else (5.0, 1.0)
+    slow = 5.0 if ratio is None else ratio
+    up, down = (1.0, slow) if rule == "text" else (slow, 1.0)
     assert rising.tolist() == pytest.approx((0.5 / (up * tau_e)).tolist())
     assert falling.tolist() == pytest.approx((-0.3 / (down * tau_e)).tolist())
 
@@ -523,6 +528,8 @@ def test_phase_monitor_on_uniform_rotation(definition):
         (lambda: BifurcationController(ed_rule="slow"), "ed_rule"),
         (lambda: BifurcationController(initial_ed=0.0), "initial_ed"),
         (lambda: BifurcationController(ed_floor=-0.1), "ed_floor"),
+        (lambda: BifurcationController(ed_ratio=0.5), "ed_ratio"),
+        (lambda: BifurcationController(ed_ratio=math.inf), "ed_ratio"),
         (lambda: BifurcationController(ed_floor=math.nan), "ed_floor"),
         (lambda: AlphaMotorNeuron(0), "n"),
         (lambda: MuscleAfferents(2, scale_length=0.0), "scale_length"),

@@ -103,6 +103,9 @@ class PaperConfig:
     reference_length: float | Tensor = 1.0
     scale_length: float | Tensor = 1.0
     ed_rule: str = "text"
+    #: eq (10)'s factor between E_d's slow and fast time constants (5 as printed: 25T and 5T;
+    #: float or ``[B]``); under the text's reading the slow direction is the fall
+    ed_ratio: float | Tensor = 5.0
     initial_ed: float | Tensor = 0.1
     #: the minimum aspiration of eq (10) (an addition; 0 = as printed): E_d relaxes towards
     #: max(E, ed_floor), so that it never decays onto a low-scoring stable pattern
@@ -314,6 +317,7 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             eps_stable=config.eps_stable,
             z_span=config.z_span,
             ed_rule=config.ed_rule,
+            ed_ratio=config.ed_ratio,
             initial_ed=config.initial_ed,
             ed_floor=config.ed_floor,
         )

@@ -15,6 +15,10 @@ Eq (10)'s ``tau_d`` is asymmetric; two readings (``ed_rule``):
 * ``"printed"``: ``tau_d = tau_E (4 H(dE_d/dt) + 1)``, i.e. ``5 tau_E`` while rising and ``tau_E``
   while falling. Since ``tau_d > 0``, ``sign(dE_d/dt) = sign(E - E_d)``.
 
+``ed_ratio`` is that factor between the slow and the fast direction (5 as printed: ``tau_d =
+tau_E (1 + (ed_ratio - 1) H(.))``); a larger one under the text's reading keeps the aspiration set by
+past good patterns for longer through a stretch of poor ones (a departure when it is not 5).
+
 ``ed_floor`` (an addition, 0 = eq (10) as printed) makes eq (10) relax towards ``max(E, ed_floor)``:
 the desired performance never decays below a minimum aspiration. Without it, ``E_d`` relaxes onto
 the score of any stable pattern, ``E / E_d`` goes to 1 and ``mu`` to ``G(1) < epsilon``: a stable
@@ -63,6 +67,8 @@ class BifurcationController(Block):
         z_span: how far ``z`` drops at ``mu = 1`` (0.32, down to 0.41).
         steepness: the slope of ``G`` (> 0; 16, centred at ``E / E_d = 1/2``).
         ed_rule: ``"text"`` or ``"printed"``, the reading of eq (10) (see the module docstring).
+        ed_ratio: how many times slower ``E_d`` moves in eq (10)'s slow direction than in its
+            fast one (>= 1; 5 as printed).
         initial_ed: ``E_d(0)`` (> 0).
         ed_floor: the minimum aspiration (>= 0; 0 = eq (10) as printed): eq (10) relaxes
             towards ``max(E, ed_floor)`` (see the module docstring).
@@ -89,6 +95,7 @@ class BifurcationController(Block):
         z_span: float | Tensor = 0.32,
         steepness: float | Tensor = 16.0,
         ed_rule: str = "text",
+        ed_ratio: float | Tensor = 5.0,
         initial_ed: float | Tensor = 0.1,
         ed_floor: float | Tensor = 0.0,
     ) -> None:
@@ -98,6 +105,9 @@ class BifurcationController(Block):
         tau_e = 5 * period if tau_e is None else tau_e
         check_positive(tau_mu=tau_mu, tau_e=tau_e, eps_stable=eps_stable, steepness=steepness, initial_ed=initial_ed)
         check_choice("ed_rule", ed_rule, ED_RULES)
+        ratio = torch.as_tensor(ed_ratio, dtype=torch.float64)
+        if not bool(torch.all(torch.isfinite(ratio) & (ratio >= 1))):
+            raise ValueError(f"ed_ratio must be finite and >= 1, got {ed_ratio}")
         if not bool(torch.all(torch.as_tensor(ed_floor, dtype=torch.float64) >= 0)):
             raise ValueError(f"ed_floor must be >= 0 (and finite), got {ed_floor}")
         self.ed_rule = ed_rule
@@ -110,6 +120,7 @@ class BifurcationController(Block):
             z_stable=z_stable,
             z_span=z_span,
             steepness=steepness,
+            ed_ratio=ed_ratio,
             initial_ed=initial_ed,
             ed_floor=ed_floor,
         )
@@ -128,9 +139,8 @@ class BifurcationController(Block):
     def tau_d(self, state: TensorMap, inputs: TensorMap) -> Tensor:
         """Eq (10)'s asymmetric time constant under the chosen ``ed_rule``."""
         rising = heaviside(self.aspiration(inputs["E"]) - state["E_d"])
-        if self.ed_rule == "text":
-            return self.tau_e * (5.0 - 4.0 * rising)
-        return self.tau_e * (4.0 * rising + 1.0)
+        slow = 1.0 - rising if self.ed_rule == "text" else rising
+        return self.tau_e * (1.0 + (self.ed_ratio - 1.0) * slow)
 
     def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
         mu, e_d, e = state["mu"], state["E_d"], inputs["E"]

@@ -106,6 +106,7 @@ BATCHED = ("ib_sign", "phase_offset", "prestretch", "spindle_weight", "g", "refe
 #: measure, no plasticity)
 UNUSED_WITH_MU_HELD = (
     "ed_rule",
+    "ed_ratio",
     "initial_ed",
     "ed_floor",
     "learning_target",
