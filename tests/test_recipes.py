@@ -49,6 +49,13 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     # the scalar series went to the CSV logger too, unthinned at this size
     steps, values = read_csv_series(tmp_path / "ex" / "logs" / "exploration", "E/basic_0")
     assert steps == sorted(steps) and max(values) == pytest.approx(saved["systems"][0]["max_E"], rel=1e-12)
+    # E_d through the same run: the waves scored on the run's map and on another one given
+    (report,) = recipe("massspring_aspiration").main([str(tmp_path / "ex"), "--map", "0.2:[[0,0],[1,1],[2,2],[3,3]]"])
+    own, other = report["maps"]
+    assert own["variance"] == 0.4 and len(own["wave_scores"]) == 2 and 0 < max(own["wave_scores"]) < 0.05
+    assert other["centers"][0] == [0.0, 0.0] and other["ed_needed"] == pytest.approx(
+        max(other["wave_scores"]) / 0.413, rel=1e-3
+    )
 
 
 def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
