@@ -3,9 +3,10 @@
 Reads the run folders that ``massspring_explore.py --out`` writes and prints, for their basic
 systems (:mod:`neurobody.analysis.aspiration`):
 
-* the chaos's score: the map's mean over the phases visited while mu > ``--mu-min``, on the run's
-  own map and on every ``--map`` given (the chaos's phases do not depend on the map, so one run
-  scores any), beside the stable waves' score P and ``E_d* = max P / G^-1(mu_c)`` (``--mu-c``, from
+* where the chaos is (the share of its samples near the in-phase point) and its score: the map's
+  mean over the phases visited while mu > ``--mu-min``, on the run's own map and on every
+  ``--map`` given (the chaos's phases do not depend on the map, so one run scores any), beside
+  the stable waves' score P and ``E_d* = max P / G^-1(mu_c)`` (``--mu-c``, from
   ``massspring_lock.py``): over a long chaotic stretch E_d decays towards the chaos's score;
 * the stretches outside the stable regime: their durations, E_d at the re-entry, and how many
   re-entries come with E_d below the run's ``E_d*`` (those can end on a wave for good);
@@ -30,6 +31,9 @@ from neurobody.blocks.constants import PERIOD
 from neurobody.blocks.performance import landscape
 from neurobody.experiments.exploration import WARMUP_PERIODS
 from neurobody.recording import Run
+
+#: the chaos's samples counted as near the in-phase point (0, 0) lie within this on both axes (rad)
+IN_PHASE_RADIUS = 0.8
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -90,7 +94,13 @@ def report(folder: Path, args: argparse.Namespace) -> dict:
         raise SystemExit(
             f"{bad}: a map needs {len(heights)} centres [[phi12, phi13], ...], one per height of the run's map"
         )
-    print(f"{folder}: basic systems {len(basic)}, G^-1({args.mu_c:g}) = {ratio_c:.3f}")
+    chaotic = phi[mu > args.mu_min]
+    near = float((chaotic.abs() < IN_PHASE_RADIUS).all(dim=-1).double().mean()) if len(chaotic) else math.nan
+    out["near_in_phase"] = near
+    print(
+        f"{folder}: basic systems {len(basic)}, G^-1({args.mu_c:g}) = {ratio_c:.3f};"
+        f" {near:.2f} of the chaos's samples within {IN_PHASE_RADIUS:g} rad of the in-phase point on both axes"
+    )
     for label, variance, centers in maps:
         score, n = chaos_score(phi, mu, centers, heights, variance, args.mu_min)
         waves = landscape(args.wave_points, centers, heights, variance)
