@@ -194,8 +194,17 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print(f"configuration: {configuration}")
     for name, claim in study.claims.items():
-        label = "the mechanism (issue 8's test)" if name == "mechanism" else f"claim ({name})"
-        print(f"{label}: {'supported' if claim['supported'] else 'not supported'}")
+        verdict = "supported" if claim["supported"] else "not supported"
+        if name == "mechanism":
+            by_visits = "supported" if claim["supported_by_visits"] else "not supported"
+            print(
+                f"the mechanism (issue 8's test): {verdict} ({claim['criteria_met']} of 4 criteria; time in quadrant A,"
+                f" learning {claim['time_in_A_learning_mean']:.3f} vs basic {claim['time_in_A_basic_mean']:.3f});"
+                f" with Figure 7's A-visit residence as the fourth ({claim['A_visit_residence_learning']:.3f} vs"
+                f" {claim['A_visit_residence_basic']:.3f}): {by_visits}"
+            )
+        else:
+            print(f"claim ({name}): {verdict}")
     print(f"wrote {args.out}/fig6-9 PNGs, visits.csv, summary.json")
     return study.to_json()
 

@@ -36,6 +36,22 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     summary = explore.main(["--out", str(tmp_path / "ex")] + tiny + STEPPING)
     saved = json.loads((tmp_path / "ex" / "summary.json").read_text())
     assert set(saved["claims"]) == {"mechanism", "d", "e", "f"}
+    mechanism = saved["claims"]["mechanism"]
+    assert mechanism["criteria_met"] == sum(
+        mechanism[k]
+        for k in (
+            "no_basic_system_locked",
+            "basic_visits_all_four_regions",
+            "mu_above_0.95_in_every_system",
+            "learning_more_time_in_A",
+        )
+    )
+    # the two readings of the fourth criterion differ only in it
+    assert mechanism["A_visit_residence_learning"] == saved["claims"]["e"]["A_visit_residence_learning"]
+    assert mechanism["supported_by_visits"] == (
+        mechanism["criteria_met"] - mechanism["learning_more_time_in_A"] == 3
+        and mechanism["learning_longer_in_A_visits"]
+    )
     # the default is the exploring configuration, its departures named in the summary
     assert saved["configuration"] == "exploring" and {"eps_coupling", "g", "damping"} <= set(saved["departures"])
     assert saved["exploration"]["steps"] == round(6 * PERIOD / 0.05)

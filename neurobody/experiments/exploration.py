@@ -355,11 +355,16 @@ def claim_d(basic: dict, systems: list[dict]) -> dict:
     }
 
 
-def mechanism_works(basic: dict, systems: list[dict]) -> dict:
+def mechanism_works(basic: dict, learning: dict, systems: list[dict]) -> dict:
     """Whether the paper's mechanism works at all (issue 8's test): no basic system locked for good,
     the basic systems' visits reach all four regions, mu rises above 0.95 in every system, and the
-    learning systems spend more time in region A than the basic ones."""
+    learning systems spend more time in region A than the basic ones: all the time in quadrant A,
+    the search between visits included (``supported``), and, Figure 7's measure, the time in stable
+    visits to region A (``supported_by_visits``)."""
     counts = {x: basic["json"]["regions"][x]["count"] for x in REGIONS}
+    residence = {
+        k: p["json"]["regions"]["A"]["residence_fraction"] for k, p in (("basic", basic), ("learning", learning))
+    }
     a_basic = [s["time_in_A_fraction"] for s in systems if s["kind"] == "basic"]
     a_learning = [s["time_in_A_fraction"] for s in systems if s["kind"] == "learning"]
     checks = {
@@ -368,13 +373,19 @@ def mechanism_works(basic: dict, systems: list[dict]) -> dict:
         "mu_above_0.95_in_every_system": all(s["max_mu"] > 0.95 for s in systems),
         "learning_more_time_in_A": sum(a_learning) / len(a_learning) > sum(a_basic) / len(a_basic),
     }
+    by_visits = residence["learning"] > residence["basic"]
     return {
         **checks,
+        "learning_longer_in_A_visits": by_visits,
         "basic_visit_counts": counts,
         "max_mu": [s["max_mu"] for s in systems],
         "time_in_A_basic_mean": sum(a_basic) / len(a_basic),
         "time_in_A_learning_mean": sum(a_learning) / len(a_learning),
+        "A_visit_residence_basic": residence["basic"],
+        "A_visit_residence_learning": residence["learning"],
+        "criteria_met": sum(checks.values()),
         "supported": all(checks.values()),
+        "supported_by_visits": all(v for k, v in checks.items() if k != "learning_more_time_in_A") and by_visits,
     }
 
 
@@ -537,7 +548,7 @@ def exploration_study(
         kinds={k: v["json"] for k, v in kinds.items()},
         figure6_system=s.epoch_system if s.epoch_system is not None else int(np.argmax([len(v) for v in visits])),
         claims={
-            "mechanism": mechanism_works(kinds["basic"], systems),
+            "mechanism": mechanism_works(kinds["basic"], kinds["learning"], systems),
             "d": claim_d(kinds["basic"], systems),
             "e": claim_e(kinds["basic"], kinds["learning"], systems),
         },
