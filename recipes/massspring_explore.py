@@ -98,9 +98,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--preset",
         choices=tuple(PRESETS),
         default="exploring",
-        help="the configuration to start from: exploring (the default; departures that make the exploration work,"
-        " see PaperConfig.exploring), working (every printed value, the readings that make the model move),"
-        " printed (the model as printed; it does not work)",
+        help="the configuration to start from: exploring (the default; departures with which the mechanism works,"
+        " see PaperConfig.exploring), first_exploring (its predecessor: one basic system in eight locks),"
+        " working (every printed value, the readings that make the model move), printed (the model as printed;"
+        " it does not work)",
     )
     g.add_argument("--printed", action="store_true", help="the same as --preset printed")
     g.add_argument(

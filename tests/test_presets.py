@@ -2,38 +2,58 @@
 
 import math
 
+import pytest
 import torch
 
 from neurobody.analysis.lock import hills_away_from_waves
-from neurobody.architectures.paper import EXPLORING_CENTERS, EXPLORING_WAVES, PRESETS, PaperConfig
+from neurobody.architectures.paper import (
+    EXPLORING_CENTERS,
+    EXPLORING_VARIANCE,
+    EXPLORING_WAVES,
+    FIRST_EXPLORING_CENTERS,
+    PRESETS,
+    PaperConfig,
+)
 from neurobody.blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS, landscape
 
 
 def test_presets():
     assert PaperConfig.working() == PaperConfig()
-    assert set(PRESETS) == {"exploring", "working", "printed"}
+    assert set(PRESETS) == {"exploring", "first_exploring", "working", "printed"}
     assert PaperConfig.exploring(g=0.3).g == 0.3
     # the printed model departs from nothing; the working one only in the readings that make it move
     assert PaperConfig.printed().departures() == {}
     assert set(PaperConfig.working().departures()) == {"ib_sign", "amplitude", "ed_rule", "dt", "prestretch"}
+    first = PaperConfig.first_exploring().departures()
+    assert {"eps_coupling", "g", "damping", "centers", "weight_bound"} <= set(first)
+    assert first["g"] == {"printed": 0.1, "used": 0.6}
+    # the default adds three departures to its predecessor's
     exploring = PaperConfig.exploring().departures()
-    assert {"eps_coupling", "g", "damping", "centers", "weight_bound"} <= set(exploring)
-    assert exploring["g"] == {"printed": 0.1, "used": 0.6}
+    assert set(exploring) == set(first) | {"variance", "ed_ratio", "learning_target"}
+    assert exploring["ed_ratio"] == {"printed": 5.0, "used": 25.0}
+    assert PaperConfig.exploring(
+        variance=0.4, ed_ratio=5.0, learning_target="alpha", centers=FIRST_EXPLORING_CENTERS
+    ) == (PaperConfig.first_exploring())
     note = PaperConfig.exploring().departure_note()
     assert note.startswith("departures from the printed model:") and "map moved" in note and "g 0.6" in note
 
 
-def test_exploring_map_follows_the_design_rule():
-    """B and C moved away from the exploring model's waves until each scores 0.03 there; A and D stay."""
-    moved = hills_away_from_waves(PAPER_CENTERS, PAPER_HEIGHTS, 0.4, torch.tensor(EXPLORING_WAVES), score=0.03)
-    torch.testing.assert_close(moved, torch.tensor(EXPLORING_CENTERS, dtype=torch.float64), atol=0.006, rtol=0)
-    assert EXPLORING_CENTERS[0] == PAPER_CENTERS[0] and EXPLORING_CENTERS[3] == PAPER_CENTERS[3]
+@pytest.mark.parametrize(
+    "centers, variance, score",
+    [(FIRST_EXPLORING_CENTERS, 0.4, 0.03), (EXPLORING_CENTERS, EXPLORING_VARIANCE, 0.01)],
+    ids=["first_exploring", "exploring"],
+)
+def test_exploring_maps_follow_the_design_rule(centers, variance, score):
+    """B and C moved away from the exploring model's waves until each scores ``score`` there; A and D stay."""
+    moved = hills_away_from_waves(PAPER_CENTERS, PAPER_HEIGHTS, variance, torch.tensor(EXPLORING_WAVES), score=score)
+    torch.testing.assert_close(moved, torch.tensor(centers, dtype=torch.float64), atol=0.006, rtol=0)
+    assert centers[0] == PAPER_CENTERS[0] and centers[3] == PAPER_CENTERS[3]
     waves = torch.tensor(EXPLORING_WAVES, dtype=torch.float64)
     heights = torch.tensor(PAPER_HEIGHTS, dtype=torch.float64)
-    printed = landscape(waves, torch.tensor(PAPER_CENTERS, dtype=torch.float64), heights, 0.4)
-    exploring = landscape(waves, torch.tensor(EXPLORING_CENTERS, dtype=torch.float64), heights, 0.4)
-    # on the printed map the waves score about the map's mean over the torus (0.18); moved, 0.03
-    assert bool((printed > 0.25).all()) and bool((exploring < 0.04).all())
+    printed = landscape(waves, torch.tensor(PAPER_CENTERS, dtype=torch.float64), heights, variance)
+    exploring = landscape(waves, torch.tensor(centers, dtype=torch.float64), heights, variance)
+    # on the printed map the waves score about the map's mean over the torus (0.18 at 0.4); moved, little
+    assert bool((printed > 0.25).all()) and bool((exploring < score + 0.025).all())
 
 
 def test_hills_away_from_waves_geometry():

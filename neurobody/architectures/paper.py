@@ -46,6 +46,7 @@ __all__ = [
     "paper_wires",
     "EXPLORING_WAVES",
     "EXPLORING_CENTERS",
+    "FIRST_EXPLORING_CENTERS",
     "PRESETS",
     "with_settings",
 ]
@@ -54,9 +55,18 @@ __all__ = [
 #: coupling (:func:`neurobody.analysis.lock.find_waves`: a 4 x 4 grid at mu = 0, 80 periods).
 EXPLORING_WAVES = ((1.14, -2.64), (-2.64, 1.14))
 #: The map of :meth:`PaperConfig.exploring`: Figure 5's A and D, and B and C moved straight away
-#: from their nearest wave of :data:`EXPLORING_WAVES` until each scores 0.03 there
+#: from their nearest wave of :data:`EXPLORING_WAVES` until each scores 0.01 there with
+#: sigma^2 = :data:`EXPLORING_VARIANCE`
+#: (``hills_away_from_waves(PAPER_CENTERS, PAPER_HEIGHTS, 0.5, EXPLORING_WAVES, 0.01)``, rounded).
+EXPLORING_CENTERS = ((-1.4, -1.3), (-0.76, 2.06), (2.03, -0.82), (1.8, 1.8))
+#: sigma^2 of :meth:`PaperConfig.exploring`'s Gaussians (Figure 5's caption: 0.4)
+EXPLORING_VARIANCE = 0.5
+#: eq (10)'s slow-to-fast factor in :meth:`PaperConfig.exploring` (printed: 5)
+EXPLORING_ED_RATIO = 25.0
+#: The map of :meth:`PaperConfig.first_exploring`: B and C moved until each scores 0.03 at the
+#: waves with the caption's sigma^2 = 0.4
 #: (``hills_away_from_waves(PAPER_CENTERS, PAPER_HEIGHTS, 0.4, EXPLORING_WAVES, 0.03)``, rounded).
-EXPLORING_CENTERS = ((-1.4, -1.3), (-1.18, 1.85), (1.82, -1.25), (1.8, 1.8))
+FIRST_EXPLORING_CENTERS = ((-1.4, -1.3), (-1.18, 1.85), (1.82, -1.25), (1.8, 1.8))
 #: The bound on each reflex weight row's norm in :meth:`PaperConfig.exploring`.
 EXPLORING_WEIGHT_BOUND = 4.0
 
@@ -158,9 +168,10 @@ class PaperConfig:
         return replace(cls(), **changes)
 
     @classmethod
-    def exploring(cls, **changes) -> PaperConfig:
-        """The working configuration with the smallest departures found that make the paper's
-        exploration work on the mass-spring (the default of the mass-spring recipes).
+    def first_exploring(cls, **changes) -> PaperConfig:
+        """The working configuration with the first departures found that make the paper's
+        exploration go on (the mass-spring recipes' default until issue 8's mechanism test was
+        met; one basic system in eight still locks over 10^4 periods).
 
         Departures from the printed values (``docs/reproduction.md`` gives the screens that
         found each necessary): the coupling epsilon of eq (2) 0.044 (printed 0.022), the
@@ -169,16 +180,42 @@ class PaperConfig:
         to the waves; the map's hills B and C moved away from this model's two stable rotating
         waves (:data:`EXPLORING_WAVES`) until each scores 0.03 there (the paper's design rule
         for the map, :func:`~neurobody.analysis.lock.hills_away_from_waves`; printed positions
-        (-1.9, 1.5) and (1.5, -1.9)); and a bound on the reflex weights' row norm (eq 11 as
-        printed diverges with g = 0.6).
+        (-1.9, 1.5) and (1.5, -1.9); :data:`FIRST_EXPLORING_CENTERS`); and a bound on the reflex
+        weights' row norm (eq 11 as printed diverges with g = 0.6).
         """
         return replace(
             cls(
                 eps_coupling=0.044,
                 g=0.6,
                 damping=0.5,
-                centers=EXPLORING_CENTERS,
+                centers=FIRST_EXPLORING_CENTERS,
                 weight_bound=EXPLORING_WEIGHT_BOUND,
+            ),
+            **changes,
+        )
+
+    @classmethod
+    def exploring(cls, **changes) -> PaperConfig:
+        """The configuration in which the paper's mechanism works on the mass-spring (issue 8's
+        test over 8 + 8 systems x 10^4 periods: no basic system locks, all four regions are
+        visited, mu passes 0.95 in every system, learning spends more time in region A); the
+        default of the mass-spring recipes.
+
+        :meth:`first_exploring`'s departures (epsilon 0.044, g 0.6, c 0.5, bounded weights) and
+        three more, each a departure from the printed model (``docs/reproduction.md``, "E_d's
+        fall and the chaos's score"): the Gaussians' sigma^2 0.5 (Figure 5's caption: 0.4) with
+        B and C moved until each scores 0.01 at the waves (:data:`EXPLORING_CENTERS`), so that
+        the chaos, which stays near the in-phase point, scores well above the waves; eq (10)'s
+        E_d falling 25 times slower than it rises (printed: 5), so that it keeps the aspiration of
+        past patterns through a long search; and eq (11)'s error taken relative to the CPG drive
+        (``learning_target="drive"``, the other reading of the printed alpha).
+        """
+        return replace(
+            cls.first_exploring(
+                centers=EXPLORING_CENTERS,
+                variance=EXPLORING_VARIANCE,
+                ed_ratio=EXPLORING_ED_RATIO,
+                learning_target="drive",
             ),
             **changes,
         )
@@ -330,9 +367,15 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
     return Circuit(blocks, paper_wires(config), constants=constants, disconnected=disconnected)
 
 
-#: The named configurations: ``exploring`` (the mass-spring recipes' default), ``working`` (the
-#: printed values with the readings that make the model move) and ``printed``.
-PRESETS = {"exploring": PaperConfig.exploring, "working": PaperConfig.working, "printed": PaperConfig.printed}
+#: The named configurations: ``exploring`` (the mass-spring recipes' default), ``first_exploring``
+#: (its predecessor, in which one basic system in eight locks), ``working`` (the printed values
+#: with the readings that make the model move) and ``printed``.
+PRESETS = {
+    "exploring": PaperConfig.exploring,
+    "first_exploring": PaperConfig.first_exploring,
+    "working": PaperConfig.working,
+    "printed": PaperConfig.printed,
+}
 
 
 def with_settings(config: PaperConfig, settings: list[str]) -> PaperConfig:

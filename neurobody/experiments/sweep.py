@@ -96,7 +96,8 @@ CONFIGURATIONS: dict[str, tuple[str, PaperConfig]] = {
         WORKING.with_(variance=0.2),
     ),
     "exploring": (
-        "the exploring preset: epsilon 0.044, g 0.6, c 0.5, B and C moved from the waves, weights bounded",
+        "the exploring preset: epsilon 0.044, g 0.6, c 0.5, weights bounded, sigma^2 0.5 with B and C moved from"
+        " the waves, E_d falling 25x slower, eq 11 relative to the drive",
         PaperConfig.exploring(),
     ),
 }
