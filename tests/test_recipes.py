@@ -68,7 +68,7 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     # E_d through the same run: the waves scored on the run's map and on another one given
     (report,) = recipe("massspring_aspiration").main([str(tmp_path / "ex"), "--map", "0.2:[[0,0],[1,1],[2,2],[3,3]]"])
     own, other = report["maps"]
-    assert own["variance"] == 0.4 and len(own["wave_scores"]) == 2 and 0 < max(own["wave_scores"]) < 0.05
+    assert own["variance"] == 0.5 and len(own["wave_scores"]) == 2 and 0 < max(own["wave_scores"]) < 0.05
     assert other["centers"][0] == [0.0, 0.0] and other["ed_needed"] == pytest.approx(
         max(other["wave_scores"]) / 0.413, rel=1e-3
     )
