@@ -21,7 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from neurobody.fused import build_library
+from neurobody.fused import FusionError, build_library
 
 __all__ = ["NativeMuscles", "native_library"]
 
@@ -133,8 +133,6 @@ def native_library() -> ctypes.CDLL:
     package = Path(mujoco.__file__).parent
     found = sorted(package.glob("libmujoco.so*")) or sorted(package.glob("libmujoco*.dylib"))
     if not found:
-        from neurobody.fused import FusionError
-
         raise FusionError(f"the mujoco package at {package} holds no libmujoco to link the native backend against")
     lib = build_library(
         _SOURCE,

@@ -107,7 +107,7 @@ def assert_same(a: Run, b: Run) -> None:
             torch.testing.assert_close(getattr(a.events[name], field), getattr(b.events[name], field), rtol=0, atol=0)
 
 
-def test_native_backend_observes_as_the_numpy_code(monkeypatch):
+def test_native_backend_observes_as_the_numpy_code():
     native, numpy = arm(3, backend="native"), arm(3, backend="loop")
     gen = torch.Generator().manual_seed(0)
     for _ in range(20):
