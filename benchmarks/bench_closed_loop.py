@@ -11,7 +11,7 @@ control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration recipe
 (``neurobody/experiments/robots.py``), run on in pieces of ``--piece`` simulated seconds (one
 ``Simulator.run`` each; the robot recipes run 5 s pieces). The two alternate in short rounds,
 so that a shared machine's changing load hits both alike; the ratio is the median over rounds.
-Goal (issue 9): the default closed loop >= 0.8 of raw physics at batch 32.
+Goal: the default closed loop >= 0.8 of raw physics at batch 32.
 
     python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--piece 1] [--compile] [--profile]
 

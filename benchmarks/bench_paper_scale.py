@@ -1,6 +1,6 @@
 """The paper's scale: 8 systems (4 basic, 4 learning) x more than 1.2e5 CPG periods each.
 
-Issue 9's goals, against the hand-written numba loop of the same system
+The goals, against the hand-written numba loop of the same system
 (``benchmarks/numba_paper.py``) measured in the same run: the batch of 8 at >= 1.0x numba's rate
 (the paper-scale study, 8 systems x 1.25e5 periods at dt = 0.01, in under 20 minutes), one system
 at >= 0.3x, 256 systems at >= 1.0x, and the cold compile of the paper's circuit under 60 s.
@@ -50,7 +50,7 @@ from neurobody.experiments.massspring import massspring_circuit
 from neurobody.experiments.runs import LOOP_CHUNK
 from neurobody.simulator import Simulator
 
-#: the paper's run length per system, and the goals (issue 9)
+#: the paper's run length per system, and the goals
 PAPER_PERIODS = 1.25e5
 GOAL_S = 20 * 60
 GOAL_RATIO = {1: 0.3, 8: 1.0, 256: 1.0}

@@ -1,6 +1,6 @@
 """Soak: a long run of the paper's circuit streamed to disk, with the process's memory sampled.
 
-Issue 11's figure is 1e6 simulated seconds (1e8 RK4 steps at dt = 0.01) of the explore recipe's
+The figure is 1e6 simulated seconds (1e8 RK4 steps at dt = 0.01) of the explore recipe's
 recording (every 100 steps); ``--seconds`` sets the length, so a shorter soak can be run on a
 busy machine. The run uses the fused step (``compile="fused"``, the recipes' default;
 ``--eager`` for the eager path, about 5 ms a step) and saves a checkpoint every
@@ -78,7 +78,7 @@ def folder_bytes(folder: Path) -> tuple[int, int]:
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seconds", type=float, default=1e6, help="simulated seconds (issue 11: 1e6)")
+    p.add_argument("--seconds", type=float, default=1e6, help="simulated seconds (default 1e6)")
     p.add_argument("--batch", type=int, default=1, help="systems (half basic, half learning when > 1)")
     p.add_argument("--dt", type=float, default=0.01)
     p.add_argument("--every", type=int, default=100, help="record every this many steps")

@@ -2,7 +2,7 @@
 
 RK4, dt = 0.01, float64, learning on (the working configuration), for one system and for a batch
 of 256, the numba baseline (``benchmarks/numba_paper.py``) measured in the same run; prints
-steps/s and the ratio to numba (the engine issue's bars: one system >= 1/80 of numba, the batch
+steps/s and the ratio to numba (the engine's bars: one system >= 1/80 of numba, the batch
 >= 0.6). Machines here are shared and noisy: compare ratios, not absolute rates.
 
     python benchmarks/bench_step.py                      # the fused step, eager too

@@ -2,10 +2,10 @@
 
 Inductor compiles a step well, but its wrapper allocates every intermediate buffer of the step
 anew each iteration of a ``while_loop``; on the paper's circuit at batch 8 that overhead was 87%
-of a step (issue 9's profile). Here the step is traced once (``make_fx``, one system, every buffer of the circuit an
-input) into aten operations, and each tensor of the trace is expanded into its elements: the
-per-unit sizes are tiny (3 muscles, 6 afferents), so a step becomes straight-line scalar code,
-and a sum over units an unrolled sum. That code is emitted as the body of
+of a step (the profile in ``docs/reproduction.md``). Here the step is traced once (``make_fx``,
+one system, every buffer of the circuit an input) into aten operations, and each tensor of the
+trace is expanded into its elements: the per-unit sizes are tiny (3 muscles, 6 afferents), so a
+step becomes straight-line scalar code, and a sum over units an unrolled sum. That code is emitted as the body of
 
     for each system b:  load its state into locals
         for each step i:  the step (the integrator's stages, the discrete updates, the events)

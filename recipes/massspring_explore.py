@@ -36,33 +36,51 @@ Writes to ``--out``:
 * ``logs/exploration/``: E, mu, E_d and the visits of every system as scalars of a TorchRL logger
   (``--logger``: CSV files by default, TensorBoard or Weights & Biases when installed).
 
-    python recipes/massspring_explore.py                      # small default, a few minutes
-    python recipes/massspring_explore.py --periods 4000 --seeds 4
-    python recipes/massspring_explore.py --paper-scale        # > 1.2e5 periods: hours here
+    python recipes/massspring_explore.py                      # the main job: 8 + 8 x 3000 periods, minutes
+    python recipes/massspring_explore.py --seeds 16 --periods 10000 --every 100 --no-figure8
+    python recipes/massspring_explore.py --paper-scale --no-figure8   # 16 + 16 x 1.25e5 periods
+    python recipes/massspring_explore.py --analyse runs/massspring_explore   # judge a finished study again
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import torch
 
 from neurobody.architectures import PaperConfig
 from neurobody.architectures.paper import PRESETS, with_settings
+from neurobody.blocks.phase import DEFINITIONS
+from neurobody.experiments.claims import claims_table
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of
 from neurobody.experiments.exploration import (
+    DEFAULT_PRESET,
+    MAIN_JOB,
     PAPER_SCALE,
+    QUICK,
     ExplorationSettings,
     exploration_study,
     plot_exploration_figures,
+    rejudge,
 )
 from neurobody.experiments.metrics import LOGGERS, log_exploration, make_logger
 from neurobody.experiments.runs import new_out_folder
 
-SMALL = ExplorationSettings()
-#: the options that take the preset's value (``SMALL`` or, with --paper-scale, ``PAPER_SCALE``) when unset
-PRESET = ("periods", "seeds", "every", "fig8_grid", "fig8_revolutions", "fig8_learn", "fig8_steps")
+SMALL = MAIN_JOB
+#: the options that take the size's value (``MAIN_JOB``, ``QUICK`` or ``PAPER_SCALE``) when unset
+PRESET = (
+    "periods",
+    "seeds",
+    "every",
+    "fig8_grid",
+    "fig8_revolutions",
+    "fig8_learn",
+    "fig8_steps",
+    "fig8_sequences",
+    "lock_check",
+)
 #: the readings of the paper the command line sets (PaperConfig fields)
 READINGS = (
     "ib_sign",
@@ -85,23 +103,37 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="seed of the initial phases and of Figure 8's grid")
     p.add_argument("--dt", type=float, default=None, help="step (s); default: the configuration's (0.01)")
     p.add_argument("--every", type=int, help=f"sample the logs every this many steps (default {SMALL.every})")
-    p.add_argument(
+    size = p.add_mutually_exclusive_group()
+    size.add_argument(
         "--paper-scale",
         action="store_true",
-        help="the paper's scale: 1.25e5 periods per system (> 1.2e5), 4 seeds of each kind, samples every 100"
-        " steps (about 1.7 GB of logs), Figure 8 on a 20x20 grid for 300 revolutions, 5 steps. It takes hours"
-        " here (about 0.3-0.4 ms per step of the 8-system batch on 2 cores: some 8-11 h for the exploration,"
-        " an hour or more for Figure 8)",
+        help=f"the paper's scale: {PAPER_SCALE.periods:g} periods per system (> 1.2e5), {PAPER_SCALE.seeds} systems"
+        " of each kind, samples every 100 steps (about 6 GB of logs), Figure 8 on a 20x20 grid for 300 revolutions,"
+        " 5 steps. About 40 minutes of stepping on 2 cores (with --no-figure8), Figure 8 about as long again",
     )
-    g = p.add_argument_group("readings of the paper (PaperConfig fields; default: the exploring configuration)")
+    size.add_argument(
+        "--quick",
+        action="store_true",
+        help="a tiny size for the tests (2 + 2 systems x 30 periods, a 2 x 2 Figure 8): seconds, and verdicts"
+        " that mean nothing",
+    )
+    p.add_argument(
+        "--analyse",
+        type=Path,
+        metavar="STUDY",
+        help="run nothing: judge the finished study in STUDY again (its summary.json and run/) with this"
+        " version's statistics; prints the table and writes STUDY/claims.json and STUDY/claims.md",
+    )
+    g = p.add_argument_group(f"readings of the paper (PaperConfig fields; default: the {DEFAULT_PRESET} preset)")
     g.add_argument(
         "--preset",
         choices=tuple(PRESETS),
-        default="exploring",
-        help="the configuration to start from: exploring (the default; departures with which the mechanism works,"
-        " see PaperConfig.exploring), first_exploring (its predecessor: one basic system in eight locks),"
-        " working (every printed value, the readings that make the model move), printed (the model as printed;"
-        " it does not work)",
+        default=DEFAULT_PRESET,
+        help="the configuration to start from: authors_aspiration (the default: every printed value with the"
+        " two-level aspiration of the authors' later simulator, no departure without a source), authors (that"
+        " and the authors' learning rule and phase measurement), exploring and first_exploring (departures found"
+        " by screening), working (every printed value, the readings that make the model move; its basic systems"
+        " lock), printed (the model as printed; it does not work)",
     )
     g.add_argument("--printed", action="store_true", help="the same as --preset printed")
     g.add_argument(
@@ -115,7 +147,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     g.add_argument("--ib-sign", type=float, help="sign of S^Ib in eq (4) (working: -1, printed: +1)")
     g.add_argument("--ed-rule", choices=("text", "printed"), help="the reading of eq (10)")
     g.add_argument("--amplitude", choices=("rms", "abs"), help="the reading of eq (6)")
-    g.add_argument("--phase-definition", choices=("angle", "timing"), help="the phase read-out")
+    g.add_argument("--phase-definition", choices=DEFINITIONS, help="the phase read-out")
     g.add_argument("--phase-offset", type=float, help="the angle read-out's offset (rad; default pi)")
     g.add_argument("--learning-target", choices=("alpha", "drive"), help="eq (11)'s target")
     g.add_argument(
@@ -135,6 +167,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     f.add_argument("--fig8-revolutions", type=float, help="landscape run length in periods (paper: > 300)")
     f.add_argument("--fig8-learn", type=float, help="learning time per step in periods")
     f.add_argument("--fig8-steps", type=int, help="learning steps per sequence (paper: 2 for A, 5 for B)")
+    f.add_argument(
+        "--fig8-sequences",
+        type=int,
+        help=f"independent Figure 8 runs (grid seeds seed, seed + 1, ...) for claim (f)'s interval"
+        f" (default {SMALL.fig8_sequences})",
+    )
+    p.add_argument(
+        "--lock-check",
+        type=float,
+        help="periods a system that ends the run stable is stepped on to confirm its lock"
+        f" (default {SMALL.lock_check:g})",
+    )
     s = p.add_argument_group("stepping")
     add_stepping_arguments(s)
     s.add_argument("--epoch-system", type=int, help="the system of Figure 6 (default: the one with most visits)")
@@ -145,7 +189,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="also log E, mu, E_d and the visits per system to a TorchRL logger in --out/logs (default csv)",
     )
     args = p.parse_args(argv)
-    preset = PAPER_SCALE if args.paper_scale else SMALL
+    preset = PAPER_SCALE if args.paper_scale else QUICK if args.quick else SMALL
     for key in PRESET:
         if getattr(args, key) is None:
             setattr(args, key, getattr(preset, key))
@@ -179,6 +223,14 @@ def make_config(args: argparse.Namespace) -> PaperConfig:
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.analyse is not None:
+        judged = rejudge(args.analyse, args.settings.lock_check, stepping_of(args))
+        (args.analyse / "claims.json").write_text(json.dumps(judged, indent=1, default=float))
+        table = claims_table(judged["claims"])
+        (args.analyse / "claims.md").write_text(table + "\n")
+        print(f"configuration: {judged['configuration']}; unsourced departures: {judged['unsourced'] or 'none'}")
+        print(table)
+        return judged
     new_out_folder(args.out)
     configuration = "printed" if args.printed else args.preset
     config = make_config(args)
@@ -193,19 +245,9 @@ def main(argv: list[str] | None = None) -> dict:
         f"exploration: compile {timing['compile_s']:.0f} s, run {timing['wall_s']:.0f} s,"
         f" {timing['system_steps_per_s']:.0f} system-steps/s ({timing['us_per_batch_step']:.0f} us per batch step)"
     )
-    print(f"configuration: {configuration}")
-    for name, claim in study.claims.items():
-        verdict = "supported" if claim["supported"] else "not supported"
-        if name == "mechanism":
-            by_visits = "supported" if claim["supported_by_visits"] else "not supported"
-            print(
-                f"the mechanism (issue 8's test): {verdict} ({claim['criteria_met']} of 4 criteria; time in quadrant A,"
-                f" learning {claim['time_in_A_learning_mean']:.3f} vs basic {claim['time_in_A_basic_mean']:.3f});"
-                f" with Figure 7's A-visit residence as the fourth ({claim['A_visit_residence_learning']:.3f} vs"
-                f" {claim['A_visit_residence_basic']:.3f}): {by_visits}"
-            )
-        else:
-            print(f"claim ({name}): {verdict}")
+    (args.out / "claims.md").write_text(study.table + "\n")
+    print(f"configuration: {configuration}; {config.departure_note(None)}")
+    print(study.table)
     print(f"wrote {args.out}/fig6-9 PNGs, visits.csv, summary.json")
     return study.to_json()
 

@@ -1,5 +1,5 @@
-"""A sweep over the paper's ambiguous choices on the mass-spring system (issue 3, deliverable 3;
-the library code is :mod:`neurobody.experiments.sweep`).
+"""A sweep over the paper's ambiguous choices on the mass-spring system (the library code is
+:mod:`neurobody.experiments.sweep`).
 
 Each named configuration below is one reading of the paper (:class:`PaperConfig` fields; the
 geometry is the body's pre-stretch). For each, the sweep reports:
@@ -28,10 +28,9 @@ held there is no controller and with learning off no plasticity, so eq (10), E_d
 the printed model too, whose own is 0.001; an earlier screen found the same landscapes at dt =
 0.001, 0.01 and 0.02).
 
-The default (all 13 configurations, stages 1-2) is three compiled runs of 97,000 steps, one of 8
-configurations x 41 systems: estimated at 6-8 minutes on this busy 2-core machine (measured: about
-a minute to compile each circuit; 0.32 and 0.42 ms per step for 41 and 82 systems). ``--explore``
-adds one compiled run per circuit of the full configurations (6 for the full list).
+The default runs every configuration of :data:`~neurobody.experiments.sweep.CONFIGURATIONS`
+(15), stages 1-2: one compiled run per circuit, the configurations that share a circuit side by side
+in one batch. ``--explore`` adds one compiled run per circuit of the full configurations.
 
 Each batch is a task that writes its own run folder: with Ray installed (``pip install -e
 ".[ray]"``) the batches run as Ray tasks on a local Ray using this machine's cores (``--ray-cpus``

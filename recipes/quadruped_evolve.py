@@ -1,4 +1,4 @@
-"""An evolutionary baseline on the simple quadruped (issue 12, part 2): CMA-ES tunes the CPGs'
+"""An evolutionary baseline on the simple quadruped: CMA-ES tunes the CPGs'
 phase offsets with the sensory loop cut (``--mode open_loop``: 7 pair phases against the front
 left leg's horizontal hip, each pair's extensor in antiphase) or the initial phases and each
 pair's Ia and II reflex weights with the full architecture running (``--mode closed_loop``: 7 + 16

@@ -1,4 +1,4 @@
-"""An evolutionary baseline on the three-fin swimmer (issue 12, part 2): CMA-ES tunes the CPGs'
+"""An evolutionary baseline on the three-fin swimmer: CMA-ES tunes the CPGs'
 phase offsets with the sensory loop cut (``--mode open_loop``: the phases of arms 2 and 3 against
 arm 1, each arm's extensor in antiphase) or the initial phases and each arm's Ia and II reflex
 weights with the full architecture running (``--mode closed_loop``: 2 + 6 numbers), mu held at 0

@@ -1,4 +1,4 @@
-"""The co-simulation inside the fused loop (issue 9): with a MuJoCo body's native backend, one call
+"""The co-simulation inside the fused loop: with a MuJoCo body's native backend, one call
 of the fused step runs many control steps, the physics between the neural steps included. It
 gives the numbers of a control step per call bit for bit (events, a damage schedule, events that
 overflow their slots), stops with the body's error where the body diverges, and the native

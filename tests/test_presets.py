@@ -19,18 +19,26 @@ from neurobody.blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS, landscape
 
 def test_presets():
     assert PaperConfig.working() == PaperConfig()
-    assert set(PRESETS) == {"exploring", "first_exploring", "working", "printed"}
+    assert set(PRESETS) == {
+        "authors_aspiration",
+        "authors_aspiration_learning",
+        "authors",
+        "exploring",
+        "first_exploring",
+        "working",
+        "printed",
+    }
     assert PaperConfig.exploring(g=0.3).g == 0.3
     # the printed model departs from nothing; the working one only in the readings that make it move
     assert PaperConfig.printed().departures() == {}
     assert set(PaperConfig.working().departures()) == {"ib_sign", "amplitude", "ed_rule", "dt", "prestretch"}
     first = PaperConfig.first_exploring().departures()
     assert {"eps_coupling", "g", "damping", "centers", "weight_bound"} <= set(first)
-    assert first["g"] == {"printed": 0.1, "used": 0.6}
-    # the default adds three departures to its predecessor's
+    assert first["g"] == {"printed": 0.1, "used": 0.6, "source": "none"}
+    # exploring adds three departures to its predecessor's
     exploring = PaperConfig.exploring().departures()
     assert set(exploring) == set(first) | {"variance", "ed_ratio", "learning_target"}
-    assert exploring["ed_ratio"] == {"printed": 5.0, "used": 25.0}
+    assert exploring["ed_ratio"] == {"printed": 5.0, "used": 25.0, "source": "none"}
     assert PaperConfig.exploring(
         variance=0.4, ed_ratio=5.0, learning_target="alpha", centers=FIRST_EXPLORING_CENTERS
     ) == (PaperConfig.first_exploring())

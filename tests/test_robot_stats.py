@@ -147,7 +147,7 @@ def test_the_stroke_filter_is_a_departure_in_periods():
     config = PaperConfig(performance="speed", tau=0.2, period=1.6, stroke_filter=1.0)
     circuit = paper_circuit(HeldBody.like(swimmer_body(batch=1)), config)
     assert float(circuit.blocks["performance"].tau_stroke) == pytest.approx(1.6)
-    assert config.departures()["stroke_filter"] == {"printed": None, "used": 1.0}
+    assert config.departures()["stroke_filter"] == {"printed": None, "used": 1.0, "source": "none"}
     assert "stroke_filter" not in PaperConfig().departures()
     assert PaperConfig().stroke_filter is None
     for bad in (PaperConfig(stroke_filter=1.0), config.with_(stroke_filter=0.0)):

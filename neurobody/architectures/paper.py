@@ -14,6 +14,7 @@ The paper is under-specified or fails as printed in places; every reading is a f
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import textwrap
@@ -34,9 +35,10 @@ from ..blocks import (
     ReflexPlasticity,
     SpeedPerformance,
 )
-from ..blocks.bifurcation import z_of_mu
+from ..blocks.bifurcation import ASPIRATIONS, z_of_mu
 from ..blocks.constants import BVP_DELTA, EPS_COUPLING, EPS_STABLE, PERIOD
 from ..blocks.performance import PAPER_CENTERS, PAPER_HEIGHTS
+from ..blocks.plasticity import LEARNING_RULES
 from ..body import NativeBody
 from ..circuit import Circuit
 
@@ -48,6 +50,9 @@ __all__ = [
     "EXPLORING_CENTERS",
     "FIRST_EXPLORING_CENTERS",
     "PRESETS",
+    "AUTHORS_READINGS",
+    "AUTHORS_EPS_STABLE",
+    "TEXT_READINGS",
     "with_settings",
 ]
 
@@ -69,6 +74,31 @@ EXPLORING_ED_RATIO = 25.0
 FIRST_EXPLORING_CENTERS = ((-1.4, -1.3), (-1.18, 1.85), (1.82, -1.25), (1.8, 1.8))
 #: The bound on each reflex weight row's norm in :meth:`PaperConfig.exploring`.
 EXPLORING_WEIGHT_BOUND = 4.0
+#: eq (8)'s stable threshold in the authors' later simulator: ``G`` at ``E = 1``, ``E_min = 0``,
+#: ``E_d = 1``, i.e. ``1 / (1 + e^8)`` (printed: 0.001)
+AUTHORS_EPS_STABLE = 1.0 / (1.0 + math.exp(8.0))
+
+#: The readings taken from the first author's later C++ simulator (revisions of 2014-2022, later
+#: than the paper; ``docs/paper_gaps.md``), grouped as :meth:`PaperConfig.authors` stacks them:
+#: the aspiration (two levels, G between them, their time constants), the learning rule (LMS with a
+#: bias and its error as the motor neuron's feedback) and the phase measurement (at maxima of x).
+AUTHORS_READINGS: dict[str, dict[str, object]] = {
+    "aspiration": {
+        "aspiration": "two_level",
+        "ed_tau": 1.0,
+        "ed_ratio": 50.0,
+        "mu_tau": 0.2,
+        "e_tau": 1.0,
+        "initial_mu": 0.5,
+        "initial_ed": 0.01,
+        "eps_stable": AUTHORS_EPS_STABLE,
+    },
+    "learning": {"learning_rule": "lms", "learning_target": "drive"},
+    "phase": {"phase_definition": "maxima"},
+}
+#: The readings of :meth:`PaperConfig.working`: where the printed text fails or is ambiguous (and
+#: the step), each argued in ``docs/paper_gaps.md``.
+TEXT_READINGS = ("ib_sign", "amplitude", "ed_rule", "prestretch", "dt")
 
 
 @dataclass(frozen=True)
@@ -89,9 +119,17 @@ class PaperConfig:
         ed_rule: eq (10), ``"text"`` (E_d falls five times slower than it rises) or
             ``"printed"`` (the printed Heaviside, which does the opposite).
         phase_definition: ``"angle"`` (wrap(atan2(y, x) + phase_offset) of the centred CPG
-            state) or ``"timing"`` (from interpolated zero-phase crossing times).
+            state), ``"timing"`` (from interpolated zero-phase crossing times) or ``"maxima"``
+            (the authors' simulator: at each oscillator's maximum of x, phases interpolated
+            between maxima; :mod:`neurobody.blocks.phase`).
         learning_target: the error of eq (11) relative to ``"alpha"`` (printed) or to the CPG
             ``"drive"`` x^cpg.
+        aspiration: eqs (9)-(10), ``"eq10"`` (one aspiration level, as printed) or
+            ``"two_level"`` (the authors' later simulator: an upper and a lower level with G
+            between them; :mod:`neurobody.blocks.bifurcation`).
+        learning_rule: eq (11) as printed (``"eq11"``) or the authors' least-mean-squares rule
+            with a bias whose error is the motor neuron's feedback (``"lms"``, with
+            ``learning_target="drive"``; :mod:`neurobody.blocks.plasticity`).
         performance: ``"landscape"`` (eqs 20-23, phase-space Gaussians) or ``"speed"``
             (eqs 24-25, the low-passed centre-of-mass speed).
 
@@ -117,12 +155,28 @@ class PaperConfig:
     #: float or ``[B]``); under the text's reading the slow direction is the fall
     ed_ratio: float | Tensor = 5.0
     initial_ed: float | Tensor = 0.1
+    #: eq (10)'s fast time constant tau_E in CPG periods (5 as printed: tau_E = 5T; the authors'
+    #: simulator: 1); with ``aspiration="two_level"`` the fast time of both levels
+    ed_tau: float | Tensor = 5.0
+    #: eq (9)'s tau_mu in CPG periods (1 as printed; the authors' simulator: 0.2)
+    mu_tau: float | Tensor = 1.0
+    #: mu(0) (the paper gives none: 0; the authors' simulator: 0.5)
+    initial_mu: float | Tensor = 0.0
+    aspiration: str = "eq10"
+    #: E's leaky integration in CPG periods: ``None`` as printed (eq 23's tau_e = 5T; the speed
+    #: performance E = ||v_bar|| of eqs 24-25); a value replaces eq (23)'s 5T, and for the speed
+    #: performance low-passes ||v_bar|| once more with it (the authors' simulator: 1, its v_bar
+    #: averaged over 5T as eq 25)
+    e_tau: float | None = None
     #: the minimum aspiration of eq (10) (an addition; 0 = as printed): E_d relaxes towards
     #: max(E, ed_floor), so that it never decays onto a low-scoring stable pattern
     ed_floor: float | Tensor = 0.0
     eps_stable: float = EPS_STABLE
     learning: float | Tensor = 1.0
     learning_target: str = "alpha"
+    learning_rule: str = "eq11"
+    #: the bias's learning rate relative to the weights' (``learning_rule="lms"`` only)
+    bias_rate: float | Tensor = 1.0
     #: bounded learning (additions; eq 11 as printed is unbounded): the pull towards the
     #: homosynaptic weights (1/s) and the bound on each weight row's norm, while learning is on
     weight_decay: float | Tensor = 0.0
@@ -170,8 +224,8 @@ class PaperConfig:
     @classmethod
     def first_exploring(cls, **changes) -> PaperConfig:
         """The working configuration with the first departures found that make the paper's
-        exploration go on (the mass-spring recipes' default until issue 8's mechanism test was
-        met; one basic system in eight still locks over 10^4 periods).
+        exploration go on (the mass-spring recipes' default before :meth:`exploring`; one basic
+        system in eight still locks over 10^4 periods).
 
         Departures from the printed values (``docs/reproduction.md`` gives the screens that
         found each necessary): the coupling epsilon of eq (2) 0.044 (printed 0.022), the
@@ -196,7 +250,7 @@ class PaperConfig:
 
     @classmethod
     def exploring(cls, **changes) -> PaperConfig:
-        """The configuration in which the paper's mechanism works on the mass-spring (issue 8's
+        """The configuration in which the paper's mechanism works on the mass-spring (the mechanism
         test over 8 + 8 systems x 10^4 periods: no basic system locks, all four regions are
         visited, mu passes 0.95 in every system, learning spends more time in region A); the
         default of the mass-spring recipes.
@@ -220,33 +274,107 @@ class PaperConfig:
             **changes,
         )
 
+    @classmethod
+    def authors(cls, *groups: str, **changes) -> PaperConfig:
+        """The working configuration (every printed value) with the readings of the first
+        author's later simulator (:data:`AUTHORS_READINGS`; all three groups by default, or the
+        named ones of ``"aspiration"``, ``"learning"``, ``"phase"``). None of these is the printed
+        model: each is a reading with a source, named as such in every summary and figure title.
+
+        Raises:
+            ValueError: an unknown group.
+        """
+        unknown = set(groups) - set(AUTHORS_READINGS)
+        if unknown:
+            raise ValueError(
+                f"unknown groups of the authors' readings {sorted(unknown)}; known: {list(AUTHORS_READINGS)}"
+            )
+        readings = {k: v for group in groups or AUTHORS_READINGS for k, v in AUTHORS_READINGS[group].items()}
+        return replace(cls(**readings), **changes)
+
     def with_(self, **changes) -> PaperConfig:
         """A copy with some fields changed."""
         return replace(self, **changes)
 
     def departures(self) -> dict[str, dict]:
         """The fields whose values leave the model as printed (:meth:`printed`), each with the
-        printed and the used value; per-batch tensors as lists. ``learning`` and ``fixed_mu``
-        (what a run does, not what the model is) and ``hold_pattern`` are left out."""
+        printed and the used value and its ``source``: ``"authors' simulator"`` (the value of
+        :data:`AUTHORS_READINGS`), ``"text reading"`` (:data:`TEXT_READINGS`, where the printed
+        model fails or is ambiguous) or ``"none"`` (a departure found by screening); per-batch
+        tensors as lists. ``learning`` and ``fixed_mu`` (what a run does, not what the model is)
+        and ``hold_pattern`` are left out."""
         printed = PaperConfig.printed().summary()
         mine = self.summary()
         skip = {"learning", "fixed_mu", "hold_pattern"}
-        return {k: {"printed": printed[k], "used": v} for k, v in mine.items() if k not in skip and v != printed[k]}
+        authors = {k: v for group in AUTHORS_READINGS.values() for k, v in group.items()}
+
+        def source(k: str, v) -> str:
+            if k in authors and v == authors[k]:
+                return "authors' simulator"
+            return "text reading" if k in TEXT_READINGS else "none"
+
+        return {
+            k: {"printed": printed[k], "used": v, "source": source(k, v)}
+            for k, v in mine.items()
+            if k not in skip and v != printed[k]
+        }
+
+    def unsourced(self) -> list[str]:
+        """The departures without a source (found by screening): neither a reading of the text nor
+        one of the authors' simulator."""
+        return [k for k, d in self.departures().items() if d["source"] == "none"]
 
     def departure_note(self, width: int | None = 100) -> str:
         """:meth:`departures` for figure titles: each field and the value used (the map as "map
-        moved"), wrapped to lines of at most ``width`` characters (``None``: one line)."""
+        moved"), the unsourced ones first, then the authors' readings, then the text's readings;
+        wrapped to lines of at most ``width`` characters (``None``: one line)."""
 
         def short(v) -> str:
-            return f"{v:g}" if isinstance(v, float) else str(v)
+            return f"{v:.3g}" if isinstance(v, float) else str(v)
 
-        parts = ["map moved" if k == "centers" else f"{k} {short(d['used'])}" for k, d in self.departures().items()]
-        note = "departures from the printed model: " + ", ".join(parts) if parts else "the model as printed"
+        groups = {"none": [], "authors' simulator": [], "text reading": []}
+        for k, d in self.departures().items():
+            groups[d["source"]].append("map moved" if k == "centers" else f"{k} {short(d['used'])}")
+        labels = {
+            "none": "departures without a source",
+            "authors' simulator": "readings from the authors' simulator",
+            "text reading": "readings of the text",
+        }
+        parts = [f"{labels[g]}: {', '.join(items)}" for g, items in groups.items() if items]
+        note = "departures from the printed model: " + "; ".join(parts) if parts else "the model as printed"
         return note if width is None else textwrap.fill(note, width)
+
+    @classmethod
+    def from_summary(cls, summary: dict) -> PaperConfig:
+        """The configuration :meth:`summary` describes (lists back to tuples or, for per-batch
+        parameters, tensors).
+
+        Raises:
+            ValueError: an unknown field.
+        """
+        known = {f.name: f for f in fields(cls)}
+        unknown = set(summary) - set(known)
+        if unknown:
+            raise ValueError(f"PaperConfig has no fields {sorted(unknown)}")
+
+        def tuples(v):
+            return tuple(tuples(x) for x in v) if isinstance(v, list) else v
+
+        values = {}
+        for k, v in summary.items():
+            tensor_ok = "Tensor" in str(known[k].type)
+            flat = isinstance(v, list) and all(isinstance(x, (int, float)) for x in v)
+            values[k] = torch.tensor(v, dtype=torch.float64) if flat and tensor_ok and k != "heights" else tuples(v)
+        return cls(**values)
 
     def summary(self) -> dict:
         """JSON-able fields (tensors as lists) for run metadata."""
         return {k: (v.tolist() if isinstance(v, Tensor) else v) for k, v in asdict(self).items()}
+
+
+def _times(periods: float | Tensor, period: float) -> float | Tensor:
+    """A time constant given in CPG periods, in seconds."""
+    return periods * period
 
 
 def paper_wires(config: PaperConfig) -> list[str]:
@@ -260,6 +388,7 @@ def paper_wires(config: PaperConfig) -> list[str]:
         "cpg.x -> alpha.drive",
         "afferents.afferents -> alpha.afferents",
         "plasticity.weights -> alpha.weights",
+        *(["plasticity.bias -> alpha.bias"] if config.learning_rule == "lms" else []),
         "alpha.alpha -> body.command",
         "cpg.x -> phase.x",
         "cpg.y -> phase.y",
@@ -296,15 +425,25 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
     for name, value, options in (
         ("learning_target", config.learning_target, ("alpha", "drive")),
         ("performance", config.performance, ("landscape", "speed")),
+        ("learning_rule", config.learning_rule, LEARNING_RULES),
+        ("aspiration", config.aspiration, ASPIRATIONS),
     ):
         if value not in options:
             raise ValueError(f"PaperConfig.{name} must be one of {options}, got {value!r}")
+    if config.learning_rule == "lms" and config.learning_target != "drive":
+        raise ValueError(
+            "PaperConfig.learning_rule='lms' learns the CPG output: it needs learning_target='drive',"
+            f" got {config.learning_target!r}"
+        )
+    if config.e_tau is not None and not config.e_tau > 0:
+        raise ValueError(f"PaperConfig.e_tau (periods) must be > 0 or None, got {config.e_tau!r}")
     if config.stroke_filter is not None and (config.performance != "speed" or not config.stroke_filter > 0):
         raise ValueError(
             "PaperConfig.stroke_filter (periods) must be > 0 and needs performance='speed', got"
             f" {config.stroke_filter!r} with performance={config.performance!r}"
         )
     n = body.n_muscles
+    lms = config.learning_rule == "lms"
     tau_h = 5 * config.period
     if config.performance == "landscape":
         dim = torch.as_tensor(config.centers).shape[-1]
@@ -313,11 +452,13 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
                 f"the landscape has {dim}-D centers but {n} muscles give {n - 1} phase differences;"
                 " pass centers of that dimension or use performance='speed'"
             )
+        tau_e = (5.0 if config.e_tau is None else config.e_tau) * config.period
         performance = LandscapePerformance(
-            centers=config.centers, heights=config.heights, variance=config.variance, tau_e=5 * config.period
+            centers=config.centers, heights=config.heights, variance=config.variance, tau_e=tau_e
         )
     else:
-        stroke = None if config.stroke_filter is None else config.stroke_filter * config.period
+        second = config.stroke_filter if config.stroke_filter is not None else config.e_tau
+        stroke = None if second is None else second * config.period
         performance = SpeedPerformance(
             dim=body.com_dim, tau_e=5 * config.period, scale=config.speed_scale, tau_stroke=stroke
         )
@@ -335,7 +476,7 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             initial_phase=initial_phase,
             phase_offset=config.phase_offset,
         ),
-        "alpha": AlphaMotorNeuron(n, g=config.g),
+        "alpha": AlphaMotorNeuron(n, g=config.g, feedback="error" if lms else "eq17"),
         "plasticity": ReflexPlasticity(
             n,
             tau_h=tau_h,
@@ -344,6 +485,8 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             gain=config.learning,
             decay=config.weight_decay,
             max_norm=config.weight_bound,
+            rule=config.learning_rule,
+            bias_rate=config.bias_rate,
         ),
         "phase": PhaseMonitor(n, definition=config.phase_definition, offset=config.phase_offset),
     }
@@ -357,6 +500,10 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             ed_ratio=config.ed_ratio,
             initial_ed=config.initial_ed,
             ed_floor=config.ed_floor,
+            aspiration=config.aspiration,
+            initial_mu=config.initial_mu,
+            tau_mu=_times(config.mu_tau, config.period),
+            tau_e=_times(config.ed_tau, config.period),
         )
         blocks["performance"] = performance
     else:
@@ -367,10 +514,14 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
     return Circuit(blocks, paper_wires(config), constants=constants, disconnected=disconnected)
 
 
-#: The named configurations: ``exploring`` (the mass-spring recipes' default), ``first_exploring``
+#: The named configurations: ``authors`` (the printed values with the authors' later readings),
+#: ``exploring`` (the mass-spring recipes' default), ``first_exploring``
 #: (its predecessor, in which one basic system in eight locks), ``working`` (the printed values
 #: with the readings that make the model move) and ``printed``.
 PRESETS = {
+    "authors_aspiration": functools.partial(PaperConfig.authors, "aspiration"),
+    "authors_aspiration_learning": functools.partial(PaperConfig.authors, "aspiration", "learning"),
+    "authors": PaperConfig.authors,
     "exploring": PaperConfig.exploring,
     "first_exploring": PaperConfig.first_exploring,
     "working": PaperConfig.working,

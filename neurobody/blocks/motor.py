@@ -6,9 +6,9 @@ import torch
 from torch import Tensor
 
 from ..block import Block, Port, TensorMap, register_parameters
-from ._checks import check_count
+from ._checks import check_choice, check_count
 
-__all__ = ["AlphaMotorNeuron", "homosynaptic_weights"]
+__all__ = ["FEEDBACKS", "AlphaMotorNeuron", "homosynaptic_weights"]
 
 
 def homosynaptic_weights(n: int) -> Tensor:
@@ -21,24 +21,38 @@ def homosynaptic_weights(n: int) -> Tensor:
     return (torch.arange(2 * n).div(2, rounding_mode="floor") == torch.arange(n)[:, None]).to(torch.float64)
 
 
+#: eq (17) as printed, or the authors' later error feedback (eq 17').
+FEEDBACKS = ("eq17", "error")
+
+
 class AlphaMotorNeuron(Block):
     """``n`` alpha motor neurons, eq (17): ``alpha_i = x_i^cpg + g sum_p w_ip S_p``.
+
+    ``feedback="error"`` is a reading from the first author's later simulator (with the learning
+    rule ``"lms"`` of :class:`~neurobody.blocks.plasticity.ReflexPlasticity`): the reflex input is
+    the negative learning error, ``alpha_i = x_i^cpg + g (sum_p w_ip S_p + b_i - x_i^cpg)`` (17').
 
     Args:
         n: number of neurons (one per muscle).
         g: the proprioceptive gain (float, ``[B]`` or ``[B, n]``; 0.1 in section 4.1).
+        feedback: ``"eq17"`` (printed) or ``"error"`` (eq 17').
 
-    Ports: inputs ``drive`` (n,) (the CPG's ``x^cpg``), ``afferents`` (2n,) (eq 19's ``S``) and
-    ``weights`` (n, 2n); output ``alpha`` (n,) (feedthrough).
+    Ports: inputs ``drive`` (n,) (the CPG's ``x^cpg``), ``afferents`` (2n,) (eq 19's ``S``),
+    ``weights`` (n, 2n) and, with ``"error"``, ``bias`` (n,); output ``alpha`` (n,) (feedthrough).
     """
 
-    def __init__(self, n: int, g: float | Tensor = 0.1) -> None:
+    def __init__(self, n: int, g: float | Tensor = 0.1, feedback: str = "eq17") -> None:
         super().__init__()
         check_count(n=n)
+        check_choice("feedback", feedback, FEEDBACKS)
+        self.error_feedback = feedback == "error"
         register_parameters(self, n, g=g)
-        self.input_ports = (Port("drive", (n,)), Port("afferents", (2 * n,)), Port("weights", (n, 2 * n)))
+        ports = (Port("drive", (n,)), Port("afferents", (2 * n,)), Port("weights", (n, 2 * n)))
+        self.input_ports = ports + ((Port("bias", (n,)),) if self.error_feedback else ())
         self.output_ports = (Port("alpha", (n,)),)
 
     def output(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
         reflex = torch.einsum("bij,bj->bi", inputs["weights"], inputs["afferents"])
+        if self.error_feedback:
+            reflex = reflex + inputs["bias"] - inputs["drive"]
         return {"alpha": inputs["drive"] + self.g * reflex}

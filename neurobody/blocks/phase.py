@@ -17,6 +17,16 @@ definitions (``definition``):
   oscillator 1, ``t_j`` oscillator ``j``'s last crossing (at or before it, or in the same step)
   and ``T_1`` the interval between oscillator 1's last two crossings; valid once ``T_1`` is known
   and every oscillator has crossed.
+* ``"maxima"`` (a reading from the first author's later simulator, not the printed text): events
+  at each oscillator's maximum of ``x`` (``dx/dt`` crossing from ``>= 0`` to ``< 0``; its time
+  from the parabola through three samples). When the last ``n`` maxima were made by ``n``
+  different oscillators, the phases are updated at the oldest of them, ``t_m = min_j t_j``: each
+  oscillator's phase there is interpolated between its last two maxima, ``theta_j = 2 pi (t_m -
+  t'_j) / (t_j - t'_j)``, and ``phi_1j = wrap(theta_j - theta_1)``. The update (and the event,
+  at the latest maximum) comes at any oscillator's maximum, not only oscillator 1's.
+
+In every definition the phases, and so eq (20)'s ``P`` computed from them, change only at an
+update and are held between updates.
 """
 
 from __future__ import annotations
@@ -34,7 +44,7 @@ from .crossing import crossing_fraction
 __all__ = ["PhaseMonitor", "DEFINITIONS", "NEVER"]
 
 #: The definitions of the phase difference.
-DEFINITIONS = ("angle", "timing")
+DEFINITIONS = ("angle", "timing", "maxima")
 #: ``last_cross`` of an oscillator that has not crossed yet (finite: the simulator rejects
 #: non-finite state); any real crossing time is later.
 NEVER = -1e9
@@ -51,11 +61,13 @@ class PhaseMonitor(Block):
     Ports: inputs ``x``, ``y`` (n,) (the centred CPG state); discrete states ``phi`` (n-1,),
     ``valid`` (1,) (0 until the first valid update, then 1), ``last_cross`` (n,) (each
     oscillator's last zero-phase crossing time, :data:`NEVER` before the first) and ``period``
-    (1,) (oscillator 1's last period, 0 until known); outputs ``phi`` (n-1,), ``valid`` (1,)
+    (1,) (oscillator 1's last period, 0 until known); with ``"maxima"`` ``last_cross`` holds each
+    oscillator's last maximum time and two more discrete states, ``prev_cross`` (n,) (the one
+    before) and ``x_prev`` (n,) (``x`` one step back); outputs ``phi`` (n-1,), ``valid`` (1,)
     (state only).
 
-    Update: the event ``"phase"`` at each valid update, at oscillator 1's crossing time, with
-    the new ``phi`` as values.
+    Update: the event ``"phase"`` at each valid update, at oscillator 1's crossing time (with
+    ``"maxima"``: at the latest maximum), with the new ``phi`` as values.
     """
 
     has_update = True
@@ -66,12 +78,9 @@ class PhaseMonitor(Block):
         check_choice("definition", definition, DEFINITIONS)
         self.definition = definition
         register_parameters(self, n, offset=offset)
-        self.state_ports = (
-            Port("phi", (n - 1,), discrete=True),
-            Port("valid", (1,), discrete=True),
-            Port("last_cross", (n,), discrete=True),
-            Port("period", (1,), discrete=True),
-        )
+        ports = ["phi", "valid", "last_cross", "period"] + (["prev_cross", "x_prev"] if definition == "maxima" else [])
+        sizes = {"phi": n - 1, "valid": 1, "period": 1}
+        self.state_ports = tuple(Port(name, (sizes.get(name, n),), discrete=True) for name in ports)
         self.input_ports = (Port("x", (n,)), Port("y", (n,)))
         self.output_ports = (Port("phi", (n - 1,), feedthrough=False), Port("valid", (1,), feedthrough=False))
 
@@ -80,7 +89,12 @@ class PhaseMonitor(Block):
 
     def initial_state(self, batch: int, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
         state = super().initial_state(batch, dtype, device)
-        return {**state, "last_cross": torch.full_like(state["last_cross"], NEVER)}
+        state["last_cross"] = torch.full_like(state["last_cross"], NEVER)
+        if self.definition == "maxima":
+            state["prev_cross"] = torch.full_like(state["last_cross"], NEVER)
+            # no maximum can be seen before two steps: x "fell" from far above into the first step
+            state["x_prev"] = torch.full_like(state["last_cross"], -NEVER)
+        return state
 
     def update(
         self,
@@ -91,6 +105,8 @@ class PhaseMonitor(Block):
         t: Tensor,
         dt: float,
     ) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        if self.definition == "maxima":
+            return self._maxima(before, inputs_before, inputs_after, t, dt)
         theta0 = phase_angle(inputs_before["x"], inputs_before["y"], self.offset)
         theta1 = phase_angle(inputs_after["x"], inputs_after["y"], self.offset)
         crossed = (theta0 < 0) & (theta1 >= 0) & (theta1 - theta0 < math.pi)
@@ -112,3 +128,30 @@ class PhaseMonitor(Block):
         valid = torch.where(ok, torch.ones_like(before["valid"]), before["valid"])
         new = {"phi": phi, "valid": valid, "last_cross": last_cross, "period": period}
         return new, {"phase": Event(mask=ok[:, 0], time=t_first[:, 0], values=phi)}
+
+    def _maxima(
+        self, before: TensorMap, inputs_before: TensorMap, inputs_after: TensorMap, t: Tensor, dt: float
+    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        """The ``"maxima"`` definition (module docstring): ``x`` at the step's start is a maximum
+        when it rose into it and falls out of it."""
+        x_prev, x0, x1 = before["x_prev"], inputs_before["x"], inputs_after["x"]
+        rise, fall = x0 - x_prev, x1 - x0
+        peak = (rise >= 0) & (fall < 0)
+        # the vertex of the parabola through the three samples, within half a step of the middle one
+        offset = dt * (rise + fall) / (2 * torch.where(peak, rise - fall, 1.0))
+        t_peak = torch.as_tensor(t).reshape(-1, 1) + offset
+        last = torch.where(peak, t_peak, before["last_cross"])
+        prev = torch.where(peak, before["last_cross"], before["prev_cross"])
+        oldest = last.amin(dim=1, keepdim=True)
+        distinct = (prev > NEVER).all(dim=1, keepdim=True) & (prev.amax(dim=1, keepdim=True) < oldest)
+        ok = peak.any(dim=1, keepdim=True) & distinct
+        span = torch.where(ok, last - prev, 1.0)
+        theta = 2 * math.pi * (oldest - prev) / span
+        phi = torch.where(ok, wrap_angle(theta[:, 1:] - theta[:, :1]), before["phi"])
+        valid = torch.where(ok, torch.ones_like(before["valid"]), before["valid"])
+        period = torch.where(
+            peak[:, :1] & (before["last_cross"][:, :1] > NEVER), last[:, :1] - prev[:, :1], before["period"]
+        )
+        new = {"phi": phi, "valid": valid, "last_cross": last, "period": period, "prev_cross": prev, "x_prev": x0}
+        latest = torch.where(peak, t_peak, torch.full_like(t_peak, NEVER)).amax(dim=1)
+        return new, {"phase": Event(mask=ok[:, 0], time=latest, values=phi)}

@@ -25,12 +25,15 @@ import torch
 from torch import Tensor
 
 from ..block import Block, Port, TensorMap, check_positive, heaviside, register_parameters
-from ._checks import check_count
+from ._checks import check_choice, check_count
 from .constants import EPS_STABLE, PERIOD
 from .filters import lowpass
 from .motor import homosynaptic_weights
 
-__all__ = ["ReflexPlasticity"]
+__all__ = ["LEARNING_RULES", "ReflexPlasticity"]
+
+#: eq (11) as printed, or the authors' later least-mean-squares rule with a bias (eq 11').
+LEARNING_RULES = ("eq11", "lms")
 
 
 class ReflexPlasticity(Block):
@@ -44,11 +47,16 @@ class ReflexPlasticity(Block):
         gain: multiplies ``dw/dt`` (float, ``[B]`` or ``[B, n]`` per neuron; 0 freezes the weights).
         decay: the pull towards the homosynaptic weights (>= 0, 1/s; float or ``[B]``).
         max_norm: the bound on each neuron's weight-row norm (> 0, float or ``[B]``; ``None``: none).
+        rule: ``"eq11"`` (printed) or ``"lms"`` (eq 11', the module docstring).
+        bias_rate: the bias's rate relative to the weights' (``"lms"`` only; >= 0).
 
     ``tau_h``, ``tau_eta``, ``eps_stable``, ``decay`` and ``max_norm`` may be floats or ``[B]`` tensors.
 
     Ports: inputs ``target`` (n,), ``afferents`` (2n,), ``mu`` (1,); states ``w`` (n, 2n), ``eta``
     (1,), ``target_mean`` (n,), ``afferent_mean`` (2n,); output ``weights`` (n, 2n) (state only).
+
+    With ``"lms"`` the means are replaced by a state ``bias`` (n,), starting at 0, and an output
+    ``bias`` (n,) (state only).
 
     Initial state: homosynaptic weights (:func:`~neurobody.blocks.motor.homosynaptic_weights`),
     ``eta = 0``, and the means at their inputs' initial values.
@@ -63,9 +71,15 @@ class ReflexPlasticity(Block):
         gain: float | Tensor = 1.0,
         decay: float | Tensor = 0.0,
         max_norm: float | Tensor | None = None,
+        rule: str = "eq11",
+        bias_rate: float | Tensor = 1.0,
     ) -> None:
         super().__init__()
         check_count(n=n)
+        check_choice("rule", rule, LEARNING_RULES)
+        if bool(torch.any(torch.as_tensor(bias_rate) < 0)):
+            raise ValueError(f"bias_rate must be >= 0, got {bias_rate}")
+        self.lms = rule == "lms"
         check_positive(tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
         if max_norm is not None:
             check_positive(max_norm=max_norm)
@@ -73,38 +87,40 @@ class ReflexPlasticity(Block):
             raise ValueError(f"decay must be >= 0, got {decay}")
         self.n = n
         register_parameters(self, None, tau_h=tau_h, tau_eta=tau_eta, eps_stable=eps_stable)
-        register_parameters(self, None, decay=decay)
+        register_parameters(self, None, decay=decay, bias_rate=bias_rate)
         self.bounded = max_norm is not None
         if self.bounded:
             register_parameters(self, None, max_norm=max_norm)
         register_parameters(self, n, gain=gain)
         self.register_buffer("w0", homosynaptic_weights(n)[None], persistent=False)
-        self.state_ports = (
-            Port("w", (n, 2 * n)),
-            Port("eta", (1,)),
-            Port("target_mean", (n,)),
-            Port("afferent_mean", (2 * n,)),
-        )
+        means = (Port("bias", (n,)),) if self.lms else (Port("target_mean", (n,)), Port("afferent_mean", (2 * n,)))
+        self.state_ports = (Port("w", (n, 2 * n)), Port("eta", (1,))) + means
         self.input_ports = (Port("target", (n,)), Port("afferents", (2 * n,)), Port("mu", (1,)))
-        self.output_ports = (Port("weights", (n, 2 * n), feedthrough=False),)
+        outputs = (Port("weights", (n, 2 * n), feedthrough=False),)
+        self.output_ports = outputs + ((Port("bias", (n,), feedthrough=False),) if self.lms else ())
 
     def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
         w, eta = state["w"], state["eta"]
         target, afferents = inputs["target"], inputs["afferents"]
-        centred = afferents - state["afferent_mean"]
-        error = (target - state["target_mean"]) - torch.einsum("bik,bk->bi", w, centred)
+        if self.lms:
+            centred = afferents
+            error = target - torch.einsum("bik,bk->bi", w, afferents) - state["bias"]
+        else:
+            centred = afferents - state["afferent_mean"]
+            error = (target - state["target_mean"]) - torch.einsum("bik,bk->bi", w, centred)
         rate = self.gain * eta * error
         dw = rate.unsqueeze(-1) * centred.unsqueeze(-2)
         learning = (self.gain * eta).unsqueeze(-1)
         dw = dw - self.decay.unsqueeze(-1) * learning * (w - self.w0)
         if self.bounded:
             dw = self._bound(w, dw, learning)
-        return {
-            "w": dw,
-            "eta": lowpass(eta, heaviside(self.eps_stable - inputs["mu"]), self.tau_eta),
-            "target_mean": lowpass(state["target_mean"], target, self.tau_h),
-            "afferent_mean": lowpass(state["afferent_mean"], afferents, self.tau_h),
-        }
+        out = {"w": dw, "eta": lowpass(eta, heaviside(self.eps_stable - inputs["mu"]), self.tau_eta)}
+        if self.lms:
+            out["bias"] = self.bias_rate * rate
+        else:
+            out["target_mean"] = lowpass(state["target_mean"], target, self.tau_h)
+            out["afferent_mean"] = lowpass(state["afferent_mean"], afferents, self.tau_h)
+        return out
 
     def _bound(self, w: Tensor, dw: Tensor, learning: Tensor) -> Tensor:
         """The norm bound: a row's whole change fades to nothing as its norm reaches the bound
@@ -116,7 +132,7 @@ class ReflexPlasticity(Block):
         return dw - learning * (norm - bound).clamp(min=0) * w / (norm.clamp(min=1e-12) * self.tau_eta.unsqueeze(-1))
 
     def state_output(self, state: TensorMap) -> dict[str, Tensor]:
-        return {"weights": state["w"]}
+        return {"weights": state["w"], "bias": state["bias"]} if self.lms else {"weights": state["w"]}
 
     def initial_state(self, batch: int, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
         state = super().initial_state(batch, dtype, device)
@@ -124,4 +140,6 @@ class ReflexPlasticity(Block):
         return {**state, "w": w.expand(batch, -1, -1).clone()}
 
     def refine_initial_state(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        if self.lms:
+            return state
         return {**state, "target_mean": inputs["target"].clone(), "afferent_mean": inputs["afferents"].clone()}

@@ -15,6 +15,7 @@ most of its samples (:mod:`neurobody.analysis.visits`). The first :data:`WARMUP_
 from __future__ import annotations
 
 import csv
+import json
 import math
 import time
 from collections.abc import Sequence
@@ -49,12 +50,16 @@ from ..blocks.constants import EPS_STABLE, PERIOD
 from ..blocks.performance import PAPER_CENTERS
 from ..recording import Run
 from ..simulator import Simulator
+from .claims import claim_d, claim_e, claim_f, claims_table, mechanism_test
 from .massspring import massspring_circuit
 from .results import Result, unsaved
 from .runs import DEFAULT_STEPPING, Stepping, complete_run
 
 __all__ = [
+    "DEFAULT_PRESET",
     "KINDS",
+    "MAIN_JOB",
+    "QUICK",
     "LOCK_PERIODS",
     "PAPER_SCALE",
     "RECORD",
@@ -62,12 +67,12 @@ __all__ = [
     "ExplorationSettings",
     "ExplorationStudy",
     "analyse",
-    "claim_d",
-    "claim_e",
-    "claim_f",
+    "confirm_locks",
+    "exploration_claims",
+    "judge_run",
+    "rejudge",
     "explore",
     "exploration_study",
-    "mechanism_works",
     "figure8",
     "plot_exploration_figures",
     "pooled",
@@ -107,6 +112,10 @@ class ExplorationSettings:
         fig8_revolutions: Figure 8's landscape run length in periods (the paper: > 300).
         fig8_learn: learning time per step in periods.
         fig8_steps: learning steps per sequence (the paper: 2 for A, 5 for B).
+        fig8_sequences: independent Figure 8 runs (grid seeds ``seed, seed + 1, ...``), each with
+            one sequence of each kind, for claim (f)'s interval.
+        lock_check: periods a system that ends the run in the stable regime is stepped on, to
+            confirm its lock (0: no check).
         epoch_system: Figure 6's system (``None``: the one with most visits).
     """
 
@@ -119,11 +128,17 @@ class ExplorationSettings:
     fig8_revolutions: float = 40.0
     fig8_learn: float = 30.0
     fig8_steps: int = 2
+    fig8_sequences: int = 8
+    lock_check: float = 1000.0
     epoch_system: int | None = None
 
     def __post_init__(self) -> None:
-        if self.seeds < 1 or self.fig8_steps < 1 or self.fig8_grid < 1 or self.every < 1:
-            raise ValueError("seeds, every, fig8_grid and fig8_steps must be >= 1")
+        if min(self.seeds, self.fig8_steps, self.fig8_grid, self.every, self.fig8_sequences) < 1:
+            raise ValueError("seeds, every, fig8_grid, fig8_steps and fig8_sequences must be >= 1")
+        if self.seeds < 2:
+            raise ValueError("seeds must be >= 2: the claims' intervals are over systems of each kind")
+        if self.lock_check < 0:
+            raise ValueError(f"lock_check must be >= 0 periods, got {self.lock_check}")
         if self.periods <= WARMUP_PERIODS + 1:
             raise ValueError(
                 f"periods must exceed {WARMUP_PERIODS + 1:g} (the statistics leave out the first {WARMUP_PERIODS:g})"
@@ -132,11 +147,28 @@ class ExplorationSettings:
             raise ValueError(f"epoch_system must be in [0, {2 * self.seeds}), got {self.epoch_system}")
 
 
-#: the paper's scale: 1.25e5 periods per system (> 1.2e5), 4 seeds of each kind, samples every 100
-#: steps, Figure 8 on a 20 x 20 grid for 300 revolutions, 5 learning steps
-PAPER_SCALE = ExplorationSettings(
-    periods=1.25e5, seeds=4, every=100, fig8_grid=20, fig8_revolutions=300.0, fig8_learn=100.0, fig8_steps=5
+#: the main job's size (``recipes/massspring_explore.py`` with no options): 8 + 8 systems x 3000
+#: periods, Figure 8 eight times on a 6 x 6 grid, minutes on 2 cores
+MAIN_JOB = ExplorationSettings(periods=3000.0, seeds=8, every=100)
+#: a tiny size for tests: seconds, verdicts without meaning
+QUICK = ExplorationSettings(
+    periods=30.0,
+    seeds=2,
+    every=20,
+    fig8_grid=2,
+    fig8_revolutions=6.0,
+    fig8_learn=3.0,
+    fig8_steps=1,
+    fig8_sequences=2,
+    lock_check=10.0,
 )
+#: the paper's scale: 1.25e5 periods per system (> 1.2e5), 16 systems of each kind, samples every
+#: 100 steps, Figure 8 on a 20 x 20 grid for 300 revolutions, 5 learning steps
+PAPER_SCALE = ExplorationSettings(
+    periods=1.25e5, seeds=16, every=100, fig8_grid=20, fig8_revolutions=300.0, fig8_learn=100.0, fig8_steps=5
+)
+#: the mass-spring recipes' default configuration (a name of :data:`~neurobody.architectures.paper.PRESETS`)
+DEFAULT_PRESET = "authors_aspiration"
 
 
 @dataclass
@@ -166,6 +198,9 @@ class ExplorationStudy(Result):
     figure6_system: int
     claims: dict[str, dict[str, Any]]
     figure8: dict[str, Any] | None = None
+    #: the claims as a Markdown table (:func:`~neurobody.experiments.claims.claims_table`)
+    table: str = ""
+    lock_check_periods: float = 0.0
     wall_s: float = 0.0
     visits: list[list[Visit]] | None = unsaved()
     data: dict[str, torch.Tensor] | None = unsaved()
@@ -236,10 +271,16 @@ def _window(rec, i0: int) -> dict[str, torch.Tensor]:
     }
 
 
-def analyse(run: Run, seeds: int) -> tuple[list[dict], list[list[Visit]], dict[str, torch.Tensor]]:
-    """Per system (sections 4.3-4.4): its visits to the stable regime (those begun after the
-    warm-up), visit statistics per region, residence, the highest performance, the reflex
-    weights' growth and whether exploration stopped for good.
+def analyse(
+    run: Run, seeds: int, eps: float = EPS_STABLE, confirmed: dict[int, bool] | None = None
+) -> tuple[list[dict], list[list[Visit]], dict[str, torch.Tensor]]:
+    """Per system (sections 4.3-4.4): its visits to the stable regime (``mu < eps``, those begun
+    after the warm-up), visit statistics per region, residence, the highest performance, the reflex
+    weights' growth and whether exploration stopped for good: the system entered the stable
+    regime for the last time at least :data:`LOCK_PERIODS` before the end (or a tenth of the run)
+    and, where :func:`confirm_locks` stepped it on (``confirmed``, by batch index), it never left
+    in that check either. Its final stay's E against the aspiration levels is kept, so that a
+    stay at the aspiration can be told from one below it.
 
     Returns the per-system summaries, the visits per system and the analysed records.
     """
@@ -250,29 +291,34 @@ def analyse(run: Run, seeds: int) -> tuple[list[dict], list[list[Visit]], dict[s
     observed = data["time"].shape[1] * sample_dt
     w = rec["plasticity", "w"]
     enters, exits = run.events["controller.enter"], run.events["controller.exit"]
+    final = run.state["controller"]
+    e_end = run.state["performance", "E"][:, 0]
     summaries, visits = [], []
     for b in range(int(rec.batch_size[0])):
         kind, seed = _kind_seed(b, seeds)
-        found = find_visits(data["time"][b], data["mu"][b], data["E"][b], data["phi"][b], system=b)
+        found = find_visits(data["time"][b], data["mu"][b], data["E"][b], data["phi"][b], eps, system=b)
         vs = [v for v in found if v.start_index > 0]
         visits.append(vs)
         stats = region_statistics(vs, observed)
-        res = residence(data["phi"][b], data["mu"][b], data["time"][b])
+        res = residence(data["phi"][b], data["mu"][b], data["time"][b], eps)
         t_in, t_out = enters.of(b).time, exits.of(b).time
         last_in = float(t_in.max()) if len(t_in) else None
         stable_at_end = last_in is not None and (len(t_out) == 0 or float(t_out.max()) < last_in)
-        stopped = stable_at_end and run.t - last_in >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t)
+        long_stay = stable_at_end and run.t - last_in >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t)
+        stopped = long_stay and (confirmed is None or confirmed.get(b, True))
+        e_d_end = float(final["E_d"][b, 0])
         summaries.append(
             {
                 "kind": kind,
                 "seed": seed,
                 "visits": len(vs),
+                "observed_s": observed,
                 "regions": {r: _stats_json(stats[r]) for r in REGIONS},
                 "residence": {
                     r: {"fraction": res[r].fraction, "stable_fraction": res[r].stable_fraction} for r in REGIONS
                 },
                 "time_in_A_fraction": res["A"].fraction,
-                "stable_time_fraction": float((data["mu"][b] < EPS_STABLE).double().mean()),
+                "stable_time_fraction": float((data["mu"][b] < eps).double().mean()),
                 "max_mu": float(data["mu"][b].max()),
                 "time_mu_above_0.9_fraction": float((data["mu"][b] > 0.9).double().mean()),
                 "max_E": float(data["E"][b].max()),
@@ -284,11 +330,45 @@ def analyse(run: Run, seeds: int) -> tuple[list[dict], list[list[Visit]], dict[s
                 "exits": len(t_out),
                 "last_entry_s": last_in,
                 "stable_at_end": stable_at_end,
+                "final_stay_s": run.t - last_in if stable_at_end else 0.0,
+                "final_E": float(e_end[b]),
+                "final_E_d": e_d_end,
+                "final_E_min": float(final["E_min"][b, 0]) if "E_min" in final.keys() else None,
+                "final_stay_at_aspiration": bool(stable_at_end and float(e_end[b]) >= 0.99 * e_d_end),
+                "lock_check_left": None if confirmed is None or b not in confirmed else not confirmed[b],
                 "stopped_for_good": stopped,
                 "locked_fraction_of_run": (run.t - last_in) / run.t if stopped else 0.0,
             }
         )
     return summaries, visits, data
+
+
+def confirm_locks(
+    config: PaperConfig, run: Run, seeds: int, periods: float, stepping: Stepping = DEFAULT_STEPPING
+) -> dict[int, bool]:
+    """Step the systems that end ``run`` in a stable stay of at least :data:`LOCK_PERIODS` on
+    from their final state for ``periods`` CPG periods (one batch, nothing recorded): ``{batch
+    index: True}`` for those that never leave the stable regime in that time (a lock for good),
+    ``False`` for those that do (a long stay, not a lock)."""
+    enters, exits = run.events["controller.enter"], run.events["controller.exit"]
+    candidates = []
+    for b in range(int(run.state.batch_size[0])):
+        t_in, t_out = enters.of(b).time, exits.of(b).time
+        if not len(t_in) or (len(t_out) and float(t_out.max()) >= float(t_in.max())):
+            continue
+        if run.t - float(t_in.max()) >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t):
+            candidates.append(b)
+    if not candidates or periods <= 0:
+        return {}
+    idx = torch.tensor(candidates)
+    learning = torch.tensor([float(b >= seeds) for b in candidates], dtype=torch.float64)
+    # the phases only set an initial state, which the run's final one replaces
+    circuit = massspring_circuit(config.with_(learning=learning), initial_phase=0.0)
+    options = {**stepping.options(), "progress": False}
+    sim = Simulator(circuit, config.dt, record=["controller.mu"], every=int(options["chunk"]), **options)
+    check = sim.run(run.state[idx].clone(), periods * PERIOD, t0=run.t)
+    left = {int(b): bool(len(check.events["controller.exit"].of(k).time)) for k, b in enumerate(candidates)}
+    return {b: not gone for b, gone in left.items()}
 
 
 def _stats_json(s) -> dict:
@@ -332,122 +412,46 @@ def pooled_kinds(visits: list[list[Visit]], data: dict[str, torch.Tensor], seeds
     }
 
 
-# -- the claims -----------------------------------------------------------------------------------
-def claim_d(basic: dict, systems: list[dict]) -> dict:
-    """(d) without learning: visit counts in the order A > B > C > D (their performance), B and C
-    hold most of the visit time, A more than D (section 4.3, Figure 7B,C); and the exploration goes
-    on (no basic run locks for good)."""
-    r = basic["json"]["regions"]
-    counts = [r[x]["count"] for x in REGIONS]
-    dur = {x: r[x]["total_duration_s"] for x in REGIONS}
-    order = all(a > b for a, b in zip(counts, counts[1:], strict=False))
-    bc = dur["B"] + dur["C"] > dur["A"] + dur["D"]
-    a_over_d = dur["A"] > dur["D"]
-    locked = [s["seed"] for s in systems if s["kind"] == "basic" and s["stopped_for_good"]]
+def judge_run(
+    config: PaperConfig, run: Run, seeds: int, lock_check: float, stepping: Stepping = DEFAULT_STEPPING
+) -> tuple[list[dict], list[list[Visit]], dict[str, torch.Tensor]]:
+    """:func:`analyse` of an exploration run of ``config`` (its stable threshold), its final stays
+    checked for ``lock_check`` periods by :func:`confirm_locks`."""
+    confirmed = confirm_locks(config, run, seeds, lock_check, stepping)
+    return analyse(run, seeds, config.eps_stable, confirmed)
+
+
+def exploration_claims(systems: list[dict]) -> dict[str, dict]:
+    """The mechanism test and claims (d) and (e) of :func:`analyse`'s per-system summaries
+    (:mod:`neurobody.experiments.claims`)."""
+    return {"mechanism": mechanism_test(systems), "d": claim_d(systems), "e": claim_e(systems)}
+
+
+def rejudge(folder: Path, lock_check: float = 1000.0, stepping: Stepping = DEFAULT_STEPPING) -> dict[str, Any]:
+    """The claims of a finished study in ``folder`` (its ``summary.json`` and ``run/``) recomputed
+    with this version's statistics: ``{"configuration", "config", "departures", "periods",
+    "seeds", "seed", "systems", "claims"}`` (no Figure 8)."""
+    folder = Path(folder)
+    saved = json.loads((folder / "summary.json").read_text())
+    config = PaperConfig.from_summary(saved["config"])
+    run = Run.load(folder / "run")
+    systems, _, _ = judge_run(config, run, saved["seeds"], lock_check, stepping)
     return {
-        "visit_counts": dict(zip(REGIONS, counts, strict=True)),
-        "visit_durations_s": dur,
-        "counts_in_order_A_B_C_D": order,
-        "B_plus_C_hold_most_visit_time": bc,
-        "A_longer_than_D": a_over_d,
-        "basic_seeds_locked_for_good": locked,
-        "supported": order and bc and a_over_d and not locked,
-    }
-
-
-def mechanism_works(basic: dict, learning: dict, systems: list[dict]) -> dict:
-    """Whether the paper's mechanism works at all (issue 8's test): no basic system locked for good,
-    the basic systems' visits reach all four regions, mu rises above 0.95 in every system, and the
-    learning systems spend more time in region A than the basic ones: all the time in quadrant A,
-    the search between visits included (``supported``), and, Figure 7's measure, the time in stable
-    visits to region A (``supported_by_visits``)."""
-    counts = {x: basic["json"]["regions"][x]["count"] for x in REGIONS}
-    residence = {
-        k: p["json"]["regions"]["A"]["residence_fraction"] for k, p in (("basic", basic), ("learning", learning))
-    }
-    a_basic = [s["time_in_A_fraction"] for s in systems if s["kind"] == "basic"]
-    a_learning = [s["time_in_A_fraction"] for s in systems if s["kind"] == "learning"]
-    checks = {
-        "no_basic_system_locked": not any(s["stopped_for_good"] for s in systems if s["kind"] == "basic"),
-        "basic_visits_all_four_regions": all(c > 0 for c in counts.values()),
-        "mu_above_0.95_in_every_system": all(s["max_mu"] > 0.95 for s in systems),
-        "learning_more_time_in_A": sum(a_learning) / len(a_learning) > sum(a_basic) / len(a_basic),
-    }
-    by_visits = residence["learning"] > residence["basic"]
-    return {
-        **checks,
-        "learning_longer_in_A_visits": by_visits,
-        "basic_visit_counts": counts,
-        "max_mu": [s["max_mu"] for s in systems],
-        "time_in_A_basic_mean": sum(a_basic) / len(a_basic),
-        "time_in_A_learning_mean": sum(a_learning) / len(a_learning),
-        "A_visit_residence_basic": residence["basic"],
-        "A_visit_residence_learning": residence["learning"],
-        "criteria_met": sum(checks.values()),
-        "supported": all(checks.values()),
-        "supported_by_visits": all(v for k, v in checks.items() if k != "learning_more_time_in_A") and by_visits,
-    }
-
-
-def claim_e(basic: dict, learning: dict, systems: list[dict]) -> dict:
-    """(e) with learning: longer in A (residence and mean visit duration) and visits reaching
-    E >~ 0.9, which the basic system never reaches (section 4.4, Figures 7D-F and 9)."""
-    rb, rl = basic["json"]["regions"]["A"], learning["json"]["regions"]["A"]
-    max_b = max(s["max_E"] for s in systems if s["kind"] == "basic")
-    max_l = max(s["max_E"] for s in systems if s["kind"] == "learning")
-    longer = rl["residence_fraction"] > rb["residence_fraction"]
-    mean_longer = (rl["mean_duration_s"] > rb["mean_duration_s"]) or (rb["count"] == 0 and rl["count"] > 0)
-    high = max_l >= 0.9 > max_b
-    return {
-        "A_visit_residence_basic": rb["residence_fraction"],
-        "A_visit_residence_learning": rl["residence_fraction"],
-        "A_mean_visit_s_basic": rb["mean_duration_s"],
-        "A_mean_visit_s_learning": rl["mean_duration_s"],
-        "A_visits_basic": rb["count"],
-        "A_visits_learning": rl["count"],
-        "time_in_A_basic": [s["time_in_A_fraction"] for s in systems if s["kind"] == "basic"],
-        "time_in_A_learning": [s["time_in_A_fraction"] for s in systems if s["kind"] == "learning"],
-        "max_E_basic": max_b,
-        "max_E_learning": max_l,
-        "visits_E_ge_0.9_basic": basic["json"]["visits_with_max_E_ge_0.9"],
-        "visits_E_ge_0.9_learning": learning["json"]["visits_with_max_E_ge_0.9"],
-        "max_abs_w_learning": max(s["max_abs_w"] for s in systems if s["kind"] == "learning"),
-        "stays_longer_in_A": longer and mean_longer,
-        "reaches_E_0.9_only_with_learning": high,
-        "supported": longer and mean_longer and high,
-    }
-
-
-def claim_f(fig8: dict) -> dict:
-    """(f) Figure 8: learning for naturally selected stable patterns (sequence B) stabilises region
-    A more than learning directly for A's unstable centre (sequence A). Measured by the share of
-    the landscape's Poincare points in region A over the second half of the runs, and the runs
-    converged in A, at each step."""
-    seq = fig8["sequences"]
-    a_share = {name: [st["region_share_late"]["A"] for st in s["steps"]] for name, s in seq.items()}
-    a_conv = {name: [st["converged_regions"]["A"] for st in s["steps"]] for name, s in seq.items()}
-    base = fig8["base"]["region_share_late"]["A"]
-    fixed, natural = a_share["A"], a_share["B"]
-    return {
-        "A_share_basic": base,
-        "A_share_per_step": a_share,
-        "A_converged_runs_per_step": a_conv,
-        "immediate_effect_of_learning_for_A": fixed[0] - base,
-        "natural_path_beats_direct_at_last_step": natural[-1] > fixed[-1],
-        "natural_path_best_beats_direct_best": max(natural) > max(fixed),
-        "supported": natural[-1] > fixed[-1] and max(natural) > base,
+        "configuration": saved["configuration"],
+        "config": config.summary(),
+        "departures": config.departures(),
+        "unsourced": config.unsourced(),
+        "periods": saved["periods"],
+        "seeds": saved["seeds"],
+        "seed": saved["seed"],
+        "systems": systems,
+        "claims": exploration_claims(systems),
     }
 
 
 # -- Figure 8 -------------------------------------------------------------------------------------
-def figure8(
-    config: PaperConfig, settings: ExplorationSettings, stepping: Stepping = DEFAULT_STEPPING
-) -> tuple[LandscapeSequences, dict]:
-    """Section 4.4's landscape deformation: sequence A learns again and again for region A's
-    centre held by hand (Figure 8A1-A2), sequence B each time for the pattern the system
-    entrained to on the previous landscape (B1-B5), both from the basic landscape S."""
+def _figure8_once(config: PaperConfig, settings: ExplorationSettings, seed: int, stepping: Stepping):
     s = settings
-    start = time.perf_counter()
     result = landscape_sequences(
         massspring_circuit,
         config,
@@ -457,11 +461,9 @@ def figure8(
         grid=s.fig8_grid,
         revolutions=s.fig8_revolutions,
         learn_periods=s.fig8_learn,
-        seed=s.seed,
+        seed=seed,
         simulator=stepping.options(),
-        log=print,
     )
-    wall = time.perf_counter() - start
     half = s.fig8_revolutions * PERIOD / 2
 
     def describe(land) -> dict:
@@ -475,11 +477,7 @@ def figure8(
 
     home = result.base.weights
     out = {
-        "grid": s.fig8_grid,
-        "revolutions": s.fig8_revolutions,
-        "learn_periods": s.fig8_learn,
-        "steps": s.fig8_steps,
-        "wall_s": wall,
+        "seed": seed,
         "base": describe(result.base),
         "sequences": {
             name: {
@@ -500,6 +498,33 @@ def figure8(
         },
     }
     return result, out
+
+
+def figure8(
+    config: PaperConfig, settings: ExplorationSettings, stepping: Stepping = DEFAULT_STEPPING
+) -> tuple[LandscapeSequences, dict]:
+    """Section 4.4's landscape deformation, ``settings.fig8_sequences`` times (grid seeds
+    ``settings.seed + k``): sequence A learns again and again for region A's centre held by hand
+    (Figure 8A1-A2), sequence B each time for the pattern the system entrained to on the previous
+    landscape (B1-B5), both from the basic landscape S. Returns the first seed's sequences (the
+    figure) and every seed's numbers (``runs``, for claim (f))."""
+    s = settings
+    start = time.perf_counter()
+    first, runs = None, []
+    for k in range(s.fig8_sequences):
+        result, out = _figure8_once(config, s, s.seed + k, stepping)
+        first = first or result
+        runs.append(out)
+    summary = {
+        "grid": s.fig8_grid,
+        "revolutions": s.fig8_revolutions,
+        "learn_periods": s.fig8_learn,
+        "steps": s.fig8_steps,
+        "sequences": s.fig8_sequences,
+        "wall_s": time.perf_counter() - start,
+        "runs": runs,
+    }
+    return first, summary
 
 
 # -- the study ------------------------------------------------------------------------------------
@@ -530,7 +555,7 @@ def exploration_study(
     s, out = settings, Path(out)
     start = time.perf_counter()
     run, timing = explore(config, s, out / "run", stepping)
-    systems, visits, data = analyse(run, s.seeds)
+    systems, visits, data = judge_run(config, run, s.seeds, s.lock_check, stepping)
     kinds = pooled_kinds(visits, data, s.seeds)
     write_visits(visits, s.seeds, out / "visits.csv")
     study = ExplorationStudy(
@@ -543,15 +568,12 @@ def exploration_study(
         every=s.every,
         warmup_periods=WARMUP_PERIODS,
         initial_phases=random_phases(s.seeds, s.seed).tolist(),
+        lock_check_periods=s.lock_check,
         exploration=timing,
         systems=systems,
         kinds={k: v["json"] for k, v in kinds.items()},
         figure6_system=s.epoch_system if s.epoch_system is not None else int(np.argmax([len(v) for v in visits])),
-        claims={
-            "mechanism": mechanism_works(kinds["basic"], kinds["learning"], systems),
-            "d": claim_d(kinds["basic"], systems),
-            "e": claim_e(kinds["basic"], kinds["learning"], systems),
-        },
+        claims=exploration_claims(systems),
         visits=visits,
         data=data,
         pooled=kinds,
@@ -559,7 +581,8 @@ def exploration_study(
     )
     if s.figure8:
         study.landscapes, study.figure8 = figure8(config, s, stepping)
-        study.claims["f"] = claim_f(study.figure8)
+        study.claims["f"] = claim_f(study.figure8["runs"])
+    study.table = claims_table(study.claims)
     study.wall_s = time.perf_counter() - start
     return study
 
@@ -597,7 +620,7 @@ def _plot_maps(study: ExplorationStudy, kind: str, out: Path) -> None:
     """Figures 7A/D and 9 for one kind of system (all its seeds pooled)."""
     k, seeds, data = KINDS.index(kind), study.seeds, study.data
     rows = slice(k * seeds, (k + 1) * seeds)
-    pts, vals = stable_points(data["phi"][rows], data["mu"][rows], data["E"][rows])
+    pts, vals = stable_points(data["phi"][rows], data["mu"][rows], data["E"][rows], study.config["eps_stable"])
     pts, vals = _thin(pts.numpy(), vals.numpy())
     vs = [v for per in study.visits[rows] for v in per]
     tag = f"{kind} system, {seeds} seed(s) x {study.periods:g} periods\n{study.note or ''}"

@@ -89,7 +89,8 @@ from ..analysis.plotting_locomotion import (  # noqa: E402
     plot_visit_performance,
 )
 from ..architectures import PaperConfig, paper_circuit  # noqa: E402
-from ..blocks.constants import PERIOD  # noqa: E402
+from ..architectures.paper import PRESETS  # noqa: E402
+from ..blocks.constants import EPS_STABLE, PERIOD  # noqa: E402
 from ..body import ExternalBody, HeldBody  # noqa: E402
 from ..simulator import Simulator  # noqa: E402
 from .results import Result, strict_json, unsaved  # noqa: E402
@@ -184,6 +185,8 @@ class RobotSettings:
             ``"eager"``, or ``"compile"`` (torch.compile).
         stroke_filter: :attr:`~neurobody.architectures.PaperConfig.stroke_filter`, the second
             low-pass on E (CPG periods; ``None``: eqs 24-25 as printed).
+        preset: the neural readings, a name of :data:`~neurobody.architectures.paper.PRESETS`
+            (``"working"``: every printed value with the text's readings).
     """
 
     seeds: int = 8
@@ -201,8 +204,11 @@ class RobotSettings:
     video: bool = True
     stepping: str = "fused"
     stroke_filter: float | None = None
+    preset: str = "working"
 
     def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
         if self.stepping not in _COMPILE:
             raise ValueError(f"stepping must be one of {', '.join(_COMPILE)}, got {self.stepping!r}")
         if self.seeds < 2 or self.seeds % 2:
@@ -248,10 +254,12 @@ def pair_phases(pair_phase: Sequence[float]) -> tuple[float, ...]:
     return tuple(float(p + k * math.pi) for p in pair_phase for k in (0, 1))
 
 
-def robot_config(tau: float, **changes) -> PaperConfig:
-    """The mass-spring's neural parameters on the robot's time scale, with the speed performance
-    of eqs (24)-(25): ``PaperConfig(performance="speed", tau=tau, period=8.1128 tau, ...)``."""
-    return PaperConfig(performance="speed", tau=tau, period=PERIOD * tau, **changes)
+def robot_config(tau: float, preset: str = "working", **changes) -> PaperConfig:
+    """The mass-spring's neural parameters (the readings of ``preset``, a name of
+    :data:`~neurobody.architectures.paper.PRESETS`) on the robot's time scale, with the speed
+    performance of eqs (24)-(25): ``PRESETS[preset](performance="speed", tau=tau, period=8.1128
+    tau, ...)``."""
+    return PRESETS[preset](performance="speed", tau=tau, period=PERIOD * tau, **changes)
 
 
 def calibrate(robot: Robot, tau: float, control_steps: int) -> dict:
@@ -369,13 +377,14 @@ def _explore(robot: Robot, settings: RobotSettings, config: PaperConfig) -> tupl
     return context, records, checkpoints
 
 
-def _visits(robot: Robot, records: TensorDict, period: float) -> list[list[LimbVisit]]:
-    """Each system's visits of at least one CPG period (a shorter one has not held a pattern)."""
+def _visits(robot: Robot, records: TensorDict, period: float, eps: float = EPS_STABLE) -> list[list[LimbVisit]]:
+    """Each system's visits (``mu < eps``) of at least one CPG period (a shorter one has not held
+    a pattern)."""
     limbs = limb_phases(records["phase", "phi"], robot.limb_muscles)
     out = []
     for b in range(records.batch_size[0]):
         found = limb_visits(
-            records["time"][b], records["controller", "mu"][b], records["performance", "E"][b], limbs[b], system=b
+            records["time"][b], records["controller", "mu"][b], records["performance", "E"][b], limbs[b], eps, system=b
         )
         out.append([v for v in found if v.duration >= period])
     return out
@@ -554,7 +563,9 @@ def _kinds(seeds: int) -> list[tuple[str, range]]:
     return [("basic", range(half)), ("learning", range(half, seeds))]
 
 
-def _statistics(records: TensorDict, visits: list[list[LimbVisit]], period: float) -> tuple[dict, dict]:
+def _statistics(
+    records: TensorDict, visits: list[list[LimbVisit]], period: float, eps: float = EPS_STABLE
+) -> tuple[dict, dict]:
     """:func:`seed_statistics` and each kind's :func:`stall_diagnosis` of an exploration."""
     kinds = _kinds(records.batch_size[0])
     e = records["performance", "E"][..., 0].numpy()
@@ -563,7 +574,7 @@ def _statistics(records: TensorDict, visits: list[list[LimbVisit]], period: floa
     # the first 5 periods (E's build-up) left out, or fewer in a record too short to keep one
     transient = min(5.0, max(0.0, (t[-1] - t[0]) / period - 1.0))
     stall = {
-        label: stall_diagnosis(t, e[m], e_d[m, ..., 0], mu[m, ..., 0], period, transient=transient)
+        label: stall_diagnosis(t, e[m], e_d[m, ..., 0], mu[m, ..., 0], period, eps=eps, transient=transient)
         for label, m in kinds
     }
     return statistics, stall
@@ -661,11 +672,11 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
     scale = s.speed_scale or 1.0 / gait["speed_m_per_s"]
     half = s.seeds // 2
     learning = torch.tensor([0.0] * half + [1.0] * half, dtype=torch.float64)
-    config = robot_config(tau, speed_scale=scale, learning=learning, stroke_filter=s.stroke_filter)
+    config = robot_config(tau, s.preset, speed_scale=scale, learning=learning, stroke_filter=s.stroke_filter)
     period = config.period
     context, records, checkpoints = _explore(robot, s, config)
     records.memmap(prefix=str(out / "exploration" / "records"))
-    visits = _visits(robot, records, period)
+    visits = _visits(robot, records, period, config.eps_stable)
 
     best, medium = _choose(visits, records)
     width, height = s.video_size
@@ -686,7 +697,7 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
 
     e_all = records["performance", "E"][..., 0]
     basic, learners = range(half), range(half, s.seeds)
-    statistics, stall = _statistics(records, visits, period)
+    statistics, stall = _statistics(records, visits, period, config.eps_stable)
     tag = f"{robot.name}, τ = {tau:g} s (T = {period:.2f} s), E = {scale:.3g} · |v̄| (m/s)"
     figures = {
         "robot": robot,
@@ -792,7 +803,8 @@ def analyse_run(robot: Robot, folder: Path) -> dict:
         raise ValueError(f"{folder} holds a {summary['robot']} exploration, not a {robot.name} one")
     records = TensorDict.load_memmap(folder / "exploration" / "records")
     period = summary["period_T_s"]
-    statistics, stall = _statistics(records, _visits(robot, records, period), period)
+    eps = summary.get("config", {}).get("eps_stable", EPS_STABLE)
+    statistics, stall = _statistics(records, _visits(robot, records, period, eps), period, eps)
     out = {"seed_statistics": statistics, "stall": stall}
     (folder / "statistics.json").write_text(json.dumps(strict_json(out), indent=1))
     (folder / "statistics.md").write_text(statistics_tables(statistics, stall))
@@ -870,6 +882,13 @@ def robot_parser(robot: Robot, doc: str) -> argparse.ArgumentParser:
         help="low-pass E a second time over this many CPG periods before eqs (9)-(10) (default: as printed)",
     )
     p.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default=d.preset,
+        help="the neural readings (default working: every printed value; authors_aspiration: with the authors'"
+        " two-level aspiration)",
+    )
+    p.add_argument(
         "--stepping",
         choices=list(_COMPILE),
         default=d.stepping,
@@ -885,7 +904,7 @@ def robot_settings(p: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
     except ValueError:
         p.error(f"--video-size must be WxH, got {args.video_size!r}")
     names = ("seeds", "duration", "seed", "tau", "control_steps", "every", "checkpoint", "speed_scale", "window")
-    names += ("snapshots", "frame_every", "stepping", "stroke_filter")
+    names += ("snapshots", "frame_every", "stepping", "stroke_filter", "preset")
     try:
         settings = RobotSettings(
             **{k: getattr(args, k) for k in names}, video_size=(width, height), video=not args.no_video

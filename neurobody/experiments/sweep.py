@@ -46,7 +46,8 @@ from ..blocks.constants import PERIOD
 from ..blocks.motor import homosynaptic_weights
 from ..recording import Run
 from ..simulator import Simulator
-from .exploration import ExplorationSettings, analyse, claim_d, claim_e, explore, pooled_kinds
+from .claims import claim_d, claim_e, mechanism_test
+from .exploration import ExplorationSettings, analyse, explore, pooled_kinds
 from .landscape import LandscapeDescription, describe_landscape, mass_radius, plot_grid_landscape
 from .massspring import massspring_circuit
 from .parallel import Workers, map_batches
@@ -361,14 +362,15 @@ def _exploration_batch(
     run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=resume, label=f"explore {units}")
     results = {}
     for u, names in enumerate(units):
-        systems, visits, data = analyse(run.select(u * per_unit, (u + 1) * per_unit), ex.seeds)
+        unit = configs[names[0]]
+        systems, visits, data = analyse(run.select(u * per_unit, (u + 1) * per_unit), ex.seeds, unit.eps_stable)
         kinds = pooled_kinds(visits, data, ex.seeds)
         result = {
             "periods": ex.periods,
             "seeds": ex.seeds,
             "kinds": {k: v["json"] for k, v in kinds.items()},
             "systems": systems,
-            "claims": {"d": claim_d(kinds["basic"], systems), "e": claim_e(kinds["basic"], kinds["learning"], systems)},
+            "claims": {"mechanism": mechanism_test(systems), "d": claim_d(systems), "e": claim_e(systems)},
             "explore_batch": i,
             "runs_shared_by": names,
         }
@@ -502,13 +504,15 @@ def _table_row(name: str, result: dict) -> str:
             " / ".join(_fmt(w["ed_needed"]) for w in waves) or "-",
         ]
     if "explore" in result:
-        d, e = result["explore"]["claims"]["d"], result["explore"]["claims"]["e"]
+        systems = result["explore"]["systems"]
+        basic = [x for x in systems if x["kind"] == "basic"]
+        learning = [x for x in systems if x["kind"] == "learning"]
         cells += [
-            "/".join(str(d["visit_counts"][r]) for r in REGIONS),
-            f"{len(d['basic_seeds_locked_for_good'])}/{result['explore']['seeds']}",
-            _fmt(sum(e["time_in_A_learning"]) / len(e["time_in_A_learning"])),
-            f"{_fmt(e['max_E_basic'])} / {_fmt(e['max_E_learning'])}",
-            _fmt(e["max_abs_w_learning"], ".1f"),
+            "/".join(str(sum(x["regions"][r]["count"] for x in basic)) for r in REGIONS),
+            f"{sum(x['stopped_for_good'] for x in basic)}/{result['explore']['seeds']}",
+            _fmt(sum(x["time_in_A_fraction"] for x in learning) / len(learning)),
+            f"{_fmt(max(x['max_E'] for x in basic))} / {_fmt(max(x['max_E'] for x in learning))}",
+            _fmt(max(x["max_abs_w"] for x in learning), ".1f"),
         ]
     return "| " + " | ".join(cells) + " |"
 
