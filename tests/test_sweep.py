@@ -69,7 +69,7 @@ def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
         assert {"clusters", "in_phase_runs", "in_phase_stable", "final_mass_radius_mean"} <= set(r["landscape"])
         assert r["wander"]["runs"] == 2 and r["wander"]["z"] == pytest.approx(0.41)
         assert 0 < r["wander"]["cells_visited_fraction"] <= 1
-        assert {"d", "e"} == set(r["explore"]["claims"])
+        assert {"mechanism", "d", "e"} == set(r["explore"]["claims"])
         for f in ("summary.json", "landscape.png", "wander.png"):
             assert (out / name / f).stat().st_size > 0, (name, f)
     assert results["ed_printed"]["landscape_runs_shared_by"] == ["default", "ed_printed"]

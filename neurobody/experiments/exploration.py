@@ -135,8 +135,6 @@ class ExplorationSettings:
     def __post_init__(self) -> None:
         if min(self.seeds, self.fig8_steps, self.fig8_grid, self.every, self.fig8_sequences) < 1:
             raise ValueError("seeds, every, fig8_grid, fig8_steps and fig8_sequences must be >= 1")
-        if self.seeds < 2:
-            raise ValueError("seeds must be >= 2: the claims' intervals are over systems of each kind")
         if self.lock_check < 0:
             raise ValueError(f"lock_check must be >= 0 periods, got {self.lock_check}")
         if self.periods <= WARMUP_PERIODS + 1:
