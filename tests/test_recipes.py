@@ -72,6 +72,11 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     # a finished study judged again gives the same claims
     again = explore.main(["--analyse", str(tmp_path / "ex"), "--quick"] + STEPPING)
     assert again["claims"]["e"] == saved["claims"]["e"] and again["claims"]["mechanism"] == mechanism
+    # a screen table over finished studies: one row per study
+    screen = recipe("massspring_screen").main(
+        [str(tmp_path / "ex"), "--labels", "quick", "--lock-check", "10", "--eager", "--no-progress"]
+    )
+    assert screen.count("\n| quick | none |") == 1 and screen.startswith("| study |")
     # the scalar series went to the CSV logger too, unthinned at this size
     steps, values = read_csv_series(tmp_path / "ex" / "logs" / "exploration", "E/basic_0")
     assert steps == sorted(steps) and max(values) == pytest.approx(saved["systems"][0]["max_E"], rel=1e-12)

@@ -24,7 +24,16 @@ from ..analysis import REGIONS
 from ..analysis.bootstrap import bootstrap_interval
 from ..analysis.verdicts import combine, compare_measure, paired_measure, rank_orders, share_of_systems
 
-__all__ = ["CLAIM_STATEMENTS", "claim_d", "claim_e", "claim_f", "claims_table", "mechanism_test"]
+__all__ = [
+    "CLAIM_STATEMENTS",
+    "SCREEN_HEADER",
+    "claim_d",
+    "claim_e",
+    "claim_f",
+    "claims_table",
+    "mechanism_test",
+    "screen_row",
+]
 
 #: What the paper says, claim by claim (the mechanism test is the least the paper needs).
 CLAIM_STATEMENTS = {
@@ -62,7 +71,8 @@ def _best_e(s: dict) -> float:
 
 def mechanism_test(systems: Sequence[dict]) -> dict[str, Any]:
     """The mechanism test: (1) no basic system locks for good, (2) the basic systems' visits reach
-    all four regions (each region's mean visit count per basic system has an interval above 0),
+    all four regions (each region visited at least once in all; each region's visits per basic
+    system are given with their interval, which for a rarely visited region can touch 0),
     (3) mu passes 0.95 in every system, (4) learning systems spend more time in region A than
     basic ones, read two ways: all the time in quadrant A (``supported``) and Figure 7's measure,
     the time in stable visits to region A (``supported_by_visits``), each a learning-basic
@@ -70,7 +80,9 @@ def mechanism_test(systems: Sequence[dict]) -> dict[str, Any]:
     basic, learning = _kind(systems, "basic"), _kind(systems, "learning")
     explores = share_of_systems("basic systems that keep exploring", [not s["stopped_for_good"] for s in basic])
     per_region = {r: _interval(_column(basic, lambda s, r=r: _region(s, r, "count"))) for r in REGIONS}
-    regions_ok = all(per_region[r]["low"] > 0 for r in REGIONS)
+    pooled = {r: int(sum(_region(s, r, "count") for s in basic)) for r in REGIONS}
+    # an existence claim: a region visited at all; the intervals say how often (a rare region's touches 0)
+    regions_ok = all(pooled[r] > 0 for r in REGIONS)
     mu = share_of_systems("systems whose mu passes 0.95", [s["max_mu"] > 0.95 for s in systems])
     time_a = compare_measure(
         "time in quadrant A",
@@ -100,6 +112,7 @@ def mechanism_test(systems: Sequence[dict]) -> dict[str, Any]:
         "basic_exploring": explores.to_json(),
         "basic_locked_seeds": [s["seed"] for s in basic if s["stopped_for_good"]],
         "basic_visits_per_system": per_region,
+        "basic_visits_pooled": pooled,
         "mu_above_0.95": mu.to_json(),
         "time_in_A": time_a.to_json(),
         "time_in_A_visits": visits_a.to_json(),
@@ -109,6 +122,7 @@ def mechanism_test(systems: Sequence[dict]) -> dict[str, Any]:
         "verdict_by_visits": combine([*first.values(), visits_a.verdict]),
         "lines": {
             "basic systems exploring": explores.line(),
+            "basic visits in all (A/B/C/D)": " / ".join(str(pooled[r]) for r in REGIONS),
             "basic visits per system (A/B/C/D)": " / ".join(
                 f"{per_region[r]['value']:.1f} [{per_region[r]['low']:.1f}, {per_region[r]['high']:.1f}]"
                 for r in REGIONS
@@ -156,7 +170,9 @@ def claim_e(systems: Sequence[dict]) -> dict[str, Any]:
     """(e), learning against basic (section 4.4, Figures 7D-F and 9): the time in quadrant A, the
     A-visit residence, the mean A-visit length (A time over A visits, pooled per group), each
     system's best E in a visit, the share of systems and of visits reaching E >= 0.9. The verdict
-    combines the residence, the mean A-visit length and the share of visits reaching 0.9."""
+    combines the paper's two statements: the A-visit residence (Figure 7's "visit duration", the
+    time in A's visits) and the share of visits reaching E >= 0.9 (Figure 9); the others are
+    reported beside them."""
     basic, learning = _kind(systems, "basic"), _kind(systems, "learning")
 
     def measure(name, num, den=None):
@@ -181,7 +197,7 @@ def claim_e(systems: Sequence[dict]) -> dict[str, Any]:
         measure("share of visits reaching E >= 0.9", lambda s: s["visits_with_max_E_ge_0.9"], lambda s: s["visits"]),
     ]
     by_name = {m.name: m for m in measures}
-    judged = ("A-visit residence", "mean A-visit length (s)", "share of visits reaching E >= 0.9")
+    judged = ("A-visit residence", "share of visits reaching E >= 0.9")
     return {
         "statement": CLAIM_STATEMENTS["e"],
         "measures": {m.name: m.to_json() for m in measures},
@@ -246,3 +262,39 @@ def claims_table(claims: dict[str, dict]) -> str:
         label = "mechanism" if name == "mechanism" else f"({name})"
         rows.append(f"| {label} | {c['statement']} | {numbers} | {verdict} |")
     return "\n".join(rows)
+
+
+#: The columns of :func:`screen_row`.
+SCREEN_HEADER = (
+    "| study | unsourced departures | basic exploring | regions (basic visits per system A/B/C/D) | mu > 0.95"
+    " | time in quadrant A, learning - basic | time in A visits, learning - basic | mechanism | (d) | (e) |\n"
+    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+)
+
+
+def screen_row(label: str, unsourced: Sequence[str], claims: dict[str, dict]) -> str:
+    """One row of a screen table (:data:`SCREEN_HEADER`): a study's mechanism criteria with their
+    numbers, and the verdicts of the mechanism (both readings of its fourth criterion), (d), (e)."""
+    m = claims["mechanism"]
+    c = m["criteria"]
+
+    def diff(measure: dict) -> str:
+        d = measure["difference"]
+        return f"{d['value']:+.3f} [{d['low']:+.3f}, {d['high']:+.3f}], p = {measure['p_value']:.4f}"
+
+    regions = " / ".join(f"{m['basic_visits_per_system'][r]['value']:.1f}" for r in REGIONS)
+    explore = m["basic_exploring"]
+    mu = m["mu_above_0.95"]
+    cells = [
+        label,
+        ", ".join(unsourced) or "none",
+        f"{explore['count']}/{explore['systems']}: {c['no_basic_system_locked']}",
+        f"{regions}: {c['basic_visits_all_four_regions']}",
+        f"{mu['count']}/{mu['systems']}: {c['mu_above_0.95_in_every_system']}",
+        f"{diff(m['time_in_A'])}: {c['learning_more_time_in_A']}",
+        f"{diff(m['time_in_A_visits'])}: {c['learning_more_time_in_A_visits']}",
+        f"{m['verdict']} ({m['criteria_met']}/4); by visits {m['verdict_by_visits']} ({m['criteria_met_by_visits']}/4)",
+        claims["d"]["verdict"],
+        claims["e"]["verdict"],
+    ]
+    return "| " + " | ".join(cells) + " |"
