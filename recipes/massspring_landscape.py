@@ -11,11 +11,11 @@ All runs of a figure are one batch. Writes to ``--out``: ``fig4_landscape.png``,
 ``fig3_poincare_mu.png``, the run folders (TensorDict logs, event logs, final state) and
 ``summary.json`` (where the runs ended, the clusters of end points, the drift of the phases).
 
-The default configuration is the exploring one (:meth:`PaperConfig.exploring`, its departures
-from the printed model named in the summary and the figure titles); ``--preset working`` keeps
-every printed value with the readings that make the model move (muscles pre-stretched to twice
-their rest length, negative Ib feedback into the SAM); ``--printed`` runs the model as printed,
-in which the mass never moves and the CPGs stay uncoupled.
+The default configuration is the mass-spring recipes' (``authors_aspiration``: every printed value
+with the authors' aspiration, which at a fixed mu has no part, so that its landscape is the working
+configuration's; its readings are named in the summary and the figure titles); ``--preset
+exploring`` has the couplings and the map of the screened departures; ``--printed`` runs the model
+as printed, in which the mass never moves and the CPGs stay uncoupled.
 
     python recipes/massspring_landscape.py                     # small default, a few minutes
     python recipes/massspring_landscape.py --grid 20 --revolutions 300   # the paper's Figure 4
@@ -30,6 +30,7 @@ import torch
 
 from neurobody.architectures.paper import PRESETS, with_settings
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of
+from neurobody.experiments.exploration import DEFAULT_PRESET
 from neurobody.experiments.landscape import (
     LandscapeSettings,
     LandscapeStudy,
@@ -54,8 +55,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--preset",
         choices=tuple(PRESETS),
-        default="exploring",
-        help="the configuration (PaperConfig presets): exploring (default), working, printed",
+        default=DEFAULT_PRESET,
+        help=f"the configuration (PaperConfig presets; default {DEFAULT_PRESET})",
     )
     p.add_argument("--printed", action="store_true", help="the same as --preset printed (it does not work)")
     p.add_argument(

@@ -6,7 +6,7 @@ at which each wave is left (runs held at a ladder of fixed mu, started on the wa
 E_d a system sitting on the wave needs to leave it (E / E_d below G^-1(mu_c), eq 9)
 (:mod:`neurobody.analysis.lock`). Writes ``lock.json`` and prints the table.
 
-    python recipes/massspring_lock.py                            # exploring and working
+    python recipes/massspring_lock.py                            # authors_aspiration, exploring, working
     python recipes/massspring_lock.py --presets working --runs 4
 """
 
@@ -28,7 +28,9 @@ from neurobody.experiments.runs import Stepping
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("runs/massspring_lock"), help="output folder (new)")
-    p.add_argument("--presets", default="exploring,working", help=f"presets, of {', '.join(PRESETS)}")
+    p.add_argument(
+        "--presets", default="authors_aspiration,exploring,working", help=f"presets, of {', '.join(PRESETS)}"
+    )
     p.add_argument("--mu", default="0.8,0.9,0.94,0.96,0.98,0.99,1.0", help="the increasing ladder of fixed mu")
     p.add_argument("--runs", type=int, default=2, help="runs per wave and mu")
     p.add_argument("--revolutions", type=float, default=60.0, help="length of each held run (CPG periods)")

@@ -32,6 +32,7 @@ from neurobody.analysis import phase_wander, random_phases  # noqa: E402
 from neurobody.architectures.paper import PRESETS, with_settings  # noqa: E402
 from neurobody.blocks.constants import PERIOD  # noqa: E402
 from neurobody.experiments.cli import add_stepping_arguments, stepping_of  # noqa: E402
+from neurobody.experiments.exploration import DEFAULT_PRESET  # noqa: E402
 from neurobody.experiments.massspring import massspring_circuit  # noqa: E402
 from neurobody.experiments.runs import new_out_folder  # noqa: E402
 from neurobody.simulator import Simulator  # noqa: E402
@@ -40,7 +41,7 @@ from neurobody.simulator import Simulator  # noqa: E402
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("runs/massspring_wander"), help="output folder (new)")
-    p.add_argument("--preset", choices=tuple(PRESETS), default="exploring")
+    p.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=JSON", help="set a PaperConfig field")
     p.add_argument(
         "--axis",
