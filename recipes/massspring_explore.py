@@ -170,7 +170,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     f.add_argument(
         "--fig8-sequences",
         type=int,
-        help=f"independent Figure 8 runs (grid seeds seed, seed + 1, ...) for claim (f)'s interval"
+        help=f"independent Figure 8 runs (grid seeds seed x this + 0, 1, ...) for claim (f)'s interval"
         f" (default {SMALL.fig8_sequences})",
     )
     p.add_argument(

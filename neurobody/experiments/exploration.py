@@ -112,7 +112,7 @@ class ExplorationSettings:
         fig8_revolutions: Figure 8's landscape run length in periods (the paper: > 300).
         fig8_learn: learning time per step in periods.
         fig8_steps: learning steps per sequence (the paper: 2 for A, 5 for B).
-        fig8_sequences: independent Figure 8 runs (grid seeds ``seed, seed + 1, ...``), each with
+        fig8_sequences: independent Figure 8 runs (grid seeds ``seed * fig8_sequences + k``), each with
             one sequence of each kind, for claim (f)'s interval.
         lock_check: periods a system that ends the run in the stable regime is stepped on, to
             confirm its lock (0: no check).
@@ -502,7 +502,7 @@ def figure8(
     config: PaperConfig, settings: ExplorationSettings, stepping: Stepping = DEFAULT_STEPPING
 ) -> tuple[LandscapeSequences, dict]:
     """Section 4.4's landscape deformation, ``settings.fig8_sequences`` times (grid seeds
-    ``settings.seed + k``): sequence A learns again and again for region A's centre held by hand
+    ``settings.seed * settings.fig8_sequences + k``): sequence A learns again and again for region A's centre held by hand
     (Figure 8A1-A2), sequence B each time for the pattern the system entrained to on the previous
     landscape (B1-B5), both from the basic landscape S. Returns the first seed's sequences (the
     figure) and every seed's numbers (``runs``, for claim (f))."""
@@ -510,7 +510,8 @@ def figure8(
     start = time.perf_counter()
     first, runs = None, []
     for k in range(s.fig8_sequences):
-        result, out = _figure8_once(config, s, s.seed + k, stepping)
+        # grid seeds of different study seeds never overlap: their (f) verdicts are independent
+        result, out = _figure8_once(config, s, s.seed * s.fig8_sequences + k, stepping)
         first = first or result
         runs.append(out)
     summary = {
