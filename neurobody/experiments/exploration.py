@@ -502,10 +502,10 @@ def figure8(
     config: PaperConfig, settings: ExplorationSettings, stepping: Stepping = DEFAULT_STEPPING
 ) -> tuple[LandscapeSequences, dict]:
     """Section 4.4's landscape deformation, ``settings.fig8_sequences`` times (grid seeds
-    ``settings.seed * settings.fig8_sequences + k``): sequence A learns again and again for region A's centre held by hand
-    (Figure 8A1-A2), sequence B each time for the pattern the system entrained to on the previous
-    landscape (B1-B5), both from the basic landscape S. Returns the first seed's sequences (the
-    figure) and every seed's numbers (``runs``, for claim (f))."""
+    ``settings.seed * settings.fig8_sequences + k``): sequence A learns again and again for region
+    A's centre held by hand (Figure 8A1-A2), sequence B each time for the pattern the system
+    entrained to on the previous landscape (B1-B5), both from the basic landscape S. Returns the
+    first seed's sequences (the figure) and every seed's numbers (``runs``, for claim (f))."""
     s = settings
     start = time.perf_counter()
     first, runs = None, []
