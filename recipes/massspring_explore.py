@@ -36,7 +36,7 @@ Writes to ``--out``:
 * ``logs/exploration/``: E, mu, E_d and the visits of every system as scalars of a TorchRL logger
   (``--logger``: CSV files by default, TensorBoard or Weights & Biases when installed).
 
-    python recipes/massspring_explore.py                      # the main job: 8 + 8 x 6000 periods, minutes
+    python recipes/massspring_explore.py                      # the main job: 16 + 16 x 10^4 periods, minutes
     python recipes/massspring_explore.py --seeds 16 --periods 10000 --every 100 --no-figure8
     python recipes/massspring_explore.py --paper-scale --no-figure8   # 16 + 16 x 1.25e5 periods
     python recipes/massspring_explore.py --analyse runs/massspring_explore   # judge a finished study again

@@ -145,9 +145,10 @@ class ExplorationSettings:
             raise ValueError(f"epoch_system must be in [0, {2 * self.seeds}), got {self.epoch_system}")
 
 
-#: the main job's size (``recipes/massspring_explore.py`` with no options): 8 + 8 systems x 6000
-#: periods, Figure 8 eight times on a 6 x 6 grid, minutes on 2 cores
-MAIN_JOB = ExplorationSettings(periods=6000.0, seeds=8, every=100)
+#: the main job's size (``recipes/massspring_explore.py`` with no options): 16 + 16 systems x 10^4
+#: periods, Figure 8 eight times on a 6 x 6 grid, about four minutes on 2 cores (8 + 8 x 6000
+#: periods gave verdicts that changed with the seed)
+MAIN_JOB = ExplorationSettings(periods=10000.0, seeds=16, every=100)
 #: a tiny size for tests: seconds, verdicts without meaning
 QUICK = ExplorationSettings(
     periods=30.0,
