@@ -10,8 +10,9 @@ import math
 import pytest
 import torch
 
+from bodies.massspring import MassSpring
 from neurobody import Circuit
-from neurobody.architectures import PaperConfig
+from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.architectures.paper import AUTHORS_EPS_STABLE, AUTHORS_READINGS, PRESETS
 from neurobody.blocks import PERIOD, AlphaMotorNeuron, BifurcationController, PhaseMonitor, ReflexPlasticity
 from neurobody.experiments.massspring import massspring_circuit
@@ -100,6 +101,20 @@ def test_error_feedback_motor_neuron():
     torch.testing.assert_close(out, drive + 0.3 * (u.sum(dim=1, keepdim=True) + bias - drive), rtol=1e-14, atol=0)
     with pytest.raises(ValueError, match="feedback"):
         AlphaMotorNeuron(n, feedback="none")
+
+
+def test_e_tau_sets_the_performance_integration():
+    landscape = massspring_circuit(PaperConfig(e_tau=1.0)).blocks["performance"]
+    assert float(landscape.tau_e) == pytest.approx(PERIOD)
+    assert float(massspring_circuit(PaperConfig()).blocks["performance"].tau_e) == pytest.approx(5 * PERIOD)
+    speed = paper_circuit(MassSpring(), PaperConfig(performance="speed", e_tau=1.0)).blocks["performance"]
+    assert (
+        speed.filtered
+        and float(speed.tau_stroke) == pytest.approx(PERIOD)
+        and float(speed.tau_e) == pytest.approx(5 * PERIOD)
+    )
+    with pytest.raises(ValueError, match="set one"):
+        paper_circuit(MassSpring(), PaperConfig(performance="speed", e_tau=1.0, stroke_filter=1.0))
 
 
 def test_lms_needs_the_drive_as_target():

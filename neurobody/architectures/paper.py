@@ -437,6 +437,11 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
         )
     if config.e_tau is not None and not config.e_tau > 0:
         raise ValueError(f"PaperConfig.e_tau (periods) must be > 0 or None, got {config.e_tau!r}")
+    if config.e_tau is not None and config.stroke_filter is not None:
+        raise ValueError(
+            "PaperConfig.e_tau and stroke_filter both low-pass the speed performance a second time: set one,"
+            f" got e_tau={config.e_tau!r} and stroke_filter={config.stroke_filter!r}"
+        )
     if config.stroke_filter is not None and (config.performance != "speed" or not config.stroke_filter > 0):
         raise ValueError(
             "PaperConfig.stroke_filter (periods) must be > 0 and needs performance='speed', got"
@@ -457,7 +462,7 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             centers=config.centers, heights=config.heights, variance=config.variance, tau_e=tau_e
         )
     else:
-        second = config.stroke_filter if config.stroke_filter is not None else config.e_tau
+        second = config.e_tau if config.stroke_filter is None else config.stroke_filter
         stroke = None if second is None else second * config.period
         performance = SpeedPerformance(
             dim=body.com_dim, tau_e=5 * config.period, scale=config.speed_scale, tau_stroke=stroke
