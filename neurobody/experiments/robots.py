@@ -645,10 +645,11 @@ def statistics_tables(statistics: dict, stall: dict) -> str:
             h = statistics["histograms"][kind][what]
             cells = [f"{v:.0f} [{lo:.0f}, {hi:.0f}]" for v, lo, hi in zip(h["value"], h["low"], h["high"], strict=True)]
             out.append(f"| {kind}{label} | " + " | ".join(cells) + " |")
+    eps, band = next(iter(stall.values()))["band"] if stall else (0.001, 0.05)
     out += [
         "",
-        "| stall | ripple (median, p10-p90) | E/E_d median | time E >= E_d | E_d / peak E | mu < 0.001 |"
-        " 0.001 <= mu < 0.05 | mu >= 0.05 |",
+        f"| stall | ripple (median, p10-p90) | E/E_d median | time E >= E_d | E_d / peak E | mu < {eps:.3g} |"
+        f" {eps:.3g} <= mu < {band:g} | mu >= {band:g} |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for kind, d in stall.items():
