@@ -301,9 +301,7 @@ def analyse(
         stats = region_statistics(vs, observed)
         res = residence(data["phi"][b], data["mu"][b], data["time"][b], eps)
         t_in, t_out = enters.of(b).time, exits.of(b).time
-        last_in = float(t_in.max()) if len(t_in) else None
-        stable_at_end = last_in is not None and (len(t_out) == 0 or float(t_out.max()) < last_in)
-        long_stay = stable_at_end and run.t - last_in >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t)
+        last_in, stable_at_end, long_stay = _final_stay(run, b)
         stopped = long_stay and (confirmed is None or confirmed.get(b, True))
         e_d_end = float(final["E_d"][b, 0])
         summaries.append(
@@ -342,6 +340,17 @@ def analyse(
     return summaries, visits, data
 
 
+def _final_stay(run: Run, b: int) -> tuple[float | None, bool, bool]:
+    """System ``b``'s last entry into the stable regime (``None``: never), whether it is still
+    stable at the end, and whether that stay has lasted :data:`LOCK_PERIODS` (or a tenth of the
+    run)."""
+    t_in, t_out = run.events["controller.enter"].of(b).time, run.events["controller.exit"].of(b).time
+    last_in = float(t_in.max()) if len(t_in) else None
+    stable_at_end = last_in is not None and (len(t_out) == 0 or float(t_out.max()) < last_in)
+    long_stay = stable_at_end and run.t - last_in >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t)
+    return last_in, stable_at_end, long_stay
+
+
 def confirm_locks(
     config: PaperConfig, run: Run, seeds: int, periods: float, stepping: Stepping = DEFAULT_STEPPING
 ) -> dict[int, bool]:
@@ -349,14 +358,7 @@ def confirm_locks(
     from their final state for ``periods`` CPG periods (one batch, nothing recorded): ``{batch
     index: True}`` for those that never leave the stable regime in that time (a lock for good),
     ``False`` for those that do (a long stay, not a lock)."""
-    enters, exits = run.events["controller.enter"], run.events["controller.exit"]
-    candidates = []
-    for b in range(int(run.state.batch_size[0])):
-        t_in, t_out = enters.of(b).time, exits.of(b).time
-        if not len(t_in) or (len(t_out) and float(t_out.max()) >= float(t_in.max())):
-            continue
-        if run.t - float(t_in.max()) >= min(LOCK_PERIODS * PERIOD, 0.1 * run.t):
-            candidates.append(b)
+    candidates = [b for b in range(int(run.state.batch_size[0])) if _final_stay(run, b)[2]]
     if not candidates or periods <= 0:
         return {}
     idx = torch.tensor(candidates)
