@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import textwrap
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -614,6 +615,7 @@ def _plot_epochs(study: ExplorationStudy, path: Path) -> None:
         data["z"][b][sel].numpy(),
         data["phi"][b][sel].numpy(),
         path,
+        eps=study.config["eps_stable"],
         title=f"Figure 6: epochs of chaotic search, {kind} system, seed {seed}\n{study.note or ''}",
     )
 
@@ -625,7 +627,9 @@ def _plot_maps(study: ExplorationStudy, kind: str, out: Path) -> None:
     pts, vals = stable_points(data["phi"][rows], data["mu"][rows], data["E"][rows], study.config["eps_stable"])
     pts, vals = _thin(pts.numpy(), vals.numpy())
     vs = [v for per in study.visits[rows] for v in per]
-    tag = f"{kind} system, {seeds} seed(s) x {study.periods:g} periods\n{study.note or ''}"
+    # the square maps are narrower than the other figures: their title wraps shorter
+    note = textwrap.fill((study.note or "").replace("\n", " "), 72)
+    tag = f"{kind} system, {seeds} seed(s) x {study.periods:g} periods\n{note}"
     plot_visits_map(pts, out / f"fig7_{kind}_points.png", colour_by="region", title=f"Figure 7: stable points, {tag}")
     plot_visits_map(
         pts, out / f"fig9_{kind}_points.png", values=vals, title=f"Figure 9: stable points by performance, {tag}"
