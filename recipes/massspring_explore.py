@@ -109,7 +109,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help=f"the paper's scale: {PAPER_SCALE.periods:g} periods per system (> 1.2e5), {PAPER_SCALE.seeds} systems"
         " of each kind, samples every 100 steps (about 6 GB of logs), Figure 8 on a 20x20 grid for 300 revolutions,"
-        " 5 steps. About 40 minutes of stepping on 2 cores (with --no-figure8), Figure 8 about as long again",
+        " 5 steps, eight times. The exploration takes about 40 minutes on 2 cores (use --no-figure8 for it alone),"
+        " Figure 8 at that size about two hours more",
     )
     size.add_argument(
         "--quick",
