@@ -151,17 +151,21 @@ def claim_d(systems: Sequence[dict]) -> dict[str, Any]:
         paired_measure("time (B + C) - (A + D) (s)", time[:, b] + time[:, c] - time[:, a] - time[:, d]),
         paired_measure("time A - D (s)", time[:, a] - time[:, d]),
     ]
+    orders = rank_orders(counts.tolist())
     return {
         "statement": CLAIM_STATEMENTS["d"],
         "visit_counts_per_system": {r: _interval(counts[:, i]) for i, r in enumerate(REGIONS)},
         "visit_time_per_system_s": {r: _interval(time[:, i]) for i, r in enumerate(REGIONS)},
-        "count_rank_orders": rank_orders(counts.tolist()),
+        "count_rank_orders": orders,
         "parts": {p["name"]: p for p in parts},
         "verdict": combine([p["verdict"] for p in parts]),
         "lines": {
-            p["name"]: f"{p['mean_difference']['value']:.1f} [{p['mean_difference']['low']:.1f},"
-            f" {p['mean_difference']['high']:.1f}] per system, p = {p['p_value']:.4f}: {p['verdict']}"
-            for p in parts
+            **{
+                p["name"]: f"{p['mean_difference']['value']:.1f} [{p['mean_difference']['low']:.1f},"
+                f" {p['mean_difference']['high']:.1f}] per system, p = {p['p_value']:.4f}: {p['verdict']}"
+                for p in parts
+            },
+            "rank orders of the visit counts (systems)": ", ".join(f"{o} {n}" for o, n in list(orders.items())[:4]),
         },
     }
 
