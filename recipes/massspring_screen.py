@@ -26,6 +26,9 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument("--labels", nargs="+", help="a label per study (default: the folder's name)")
     p.add_argument("--lock-check", type=float, default=1000.0, help="periods a final stable stay is stepped on")
     p.add_argument("--out", type=Path, help="also write the table here (Markdown), and each study's claims.json")
+    p.add_argument(
+        "--reuse", action="store_true", help="take a study's claims.json where one was written after its summary.json"
+    )
     add_stepping_arguments(p)
     args = p.parse_args(argv)
     labels = args.labels or [s.name for s in args.studies]
@@ -34,7 +37,11 @@ def main(argv: list[str] | None = None) -> str:
     torch.set_num_threads(args.threads)
     rows = [SCREEN_HEADER]
     for label, study in zip(labels, args.studies, strict=True):
-        judged = rejudge(study, args.lock_check, stepping_of(args))
+        saved = study / "claims.json"
+        if args.reuse and saved.exists() and saved.stat().st_mtime >= (study / "summary.json").stat().st_mtime:
+            judged = json.loads(saved.read_text())
+        else:
+            judged = rejudge(study, args.lock_check, stepping_of(args))
         if args.out is not None:
             (study / "claims.json").write_text(json.dumps(judged, indent=1, default=float))
         rows.append(screen_row(label, judged["unsourced"], judged["claims"]))
