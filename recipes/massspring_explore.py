@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 import torch
@@ -181,7 +182,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         f" (default {SMALL.lock_check:g})",
     )
     s = p.add_argument_group("stepping")
-    add_stepping_arguments(s)
+    # the main job's one batch takes both cores of the machine it is sized for
+    add_stepping_arguments(s, threads=min(2, os.cpu_count() or 1))
     s.add_argument("--epoch-system", type=int, help="the system of Figure 6 (default: the one with most visits)")
     p.add_argument(
         "--logger",

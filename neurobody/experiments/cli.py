@@ -9,9 +9,9 @@ from .runs import LOOP_CHUNK, UNROLLED_CHUNK, Stepping
 __all__ = ["add_stepping_arguments", "stepping_of"]
 
 
-def add_stepping_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
-    """``--eager``, ``--unrolled``, ``--chunk``, ``--threads``, ``--no-progress`` (every mass-spring
-    recipe's)."""
+def add_stepping_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup, threads: int = 1) -> None:
+    """``--eager``, ``--unrolled``, ``--chunk``, ``--threads`` (default ``threads``),
+    ``--no-progress`` (every mass-spring recipe's)."""
     p.add_argument("--eager", action="store_true", help="do not compile the stepping (slower; no compile wait)")
     p.add_argument(
         "--unrolled",
@@ -26,8 +26,9 @@ def add_stepping_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup)
     p.add_argument(
         "--threads",
         type=int,
-        default=1,
-        help="torch threads, and the fused step's threads over systems (more oversubscribe a busy machine)",
+        default=threads,
+        help=f"torch threads, and the fused step's threads over systems (default {threads}; more than the"
+        " idle cores oversubscribe a busy machine)",
     )
     p.add_argument("--no-progress", action="store_true")
 
