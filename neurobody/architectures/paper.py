@@ -64,7 +64,8 @@ EXPLORING_WAVES = ((1.14, -2.64), (-2.64, 1.14))
 #: sigma^2 = :data:`EXPLORING_VARIANCE`
 #: (``hills_away_from_waves(PAPER_CENTERS, PAPER_HEIGHTS, 0.5, EXPLORING_WAVES, 0.01)``, rounded).
 EXPLORING_CENTERS = ((-1.4, -1.3), (-0.76, 2.06), (2.03, -0.82), (1.8, 1.8))
-#: sigma^2 of :meth:`PaperConfig.exploring`'s Gaussians (Figure 5's caption: 0.4)
+#: the sigma^2 for which :data:`EXPLORING_CENTERS` were placed (Figure 5's caption: 0.4; the
+#: exploring preset itself now uses 0.4, which its ablation found better)
 EXPLORING_VARIANCE = 0.5
 #: eq (10)'s slow-to-fast factor in :meth:`PaperConfig.exploring` (printed: 5)
 EXPLORING_ED_RATIO = 25.0
@@ -250,27 +251,22 @@ class PaperConfig:
 
     @classmethod
     def exploring(cls, **changes) -> PaperConfig:
-        """The configuration in which the paper's mechanism works on the mass-spring (the mechanism
-        test over 8 + 8 systems x 10^4 periods: no basic system locks, all four regions are
-        visited, mu passes 0.95 in every system, learning spends more time in region A); the
-        default of the mass-spring recipes.
+        """Departures found by screening with which the search goes on (the recipes' default
+        before the authors' readings; it met the mechanism test over 8 + 8 systems x 10^4 periods,
+        but not over 16 + 16).
 
-        :meth:`first_exploring`'s departures (epsilon 0.044, g 0.6, c 0.5, bounded weights) and
-        three more, each a departure from the printed model (``docs/reproduction.md``, "E_d's
-        fall and the chaos's score"): the Gaussians' sigma^2 0.5 (Figure 5's caption: 0.4) with
-        B and C moved until each scores 0.01 at the waves (:data:`EXPLORING_CENTERS`), so that
-        the chaos, which stays near the in-phase point, scores well above the waves; eq (10)'s
-        E_d falling 25 times slower than it rises (printed: 5), so that it keeps the aspiration of
-        past patterns through a long search; and eq (11)'s error taken relative to the CPG drive
-        (``learning_target="drive"``, the other reading of the printed alpha).
+        :meth:`first_exploring`'s departures (epsilon 0.044, g 0.6, c 0.5, bounded weights) with
+        B and C moved until each scores 0.01 at the waves at sigma^2 = :data:`EXPLORING_VARIANCE`
+        (:data:`EXPLORING_CENTERS`), eq (10)'s E_d falling 25 times slower than it rises (printed:
+        5) and eq (11)'s error relative to the CPG drive (``learning_target="drive"``, which the
+        authors' simulator uses too). The ablation (``docs/reproduction.md``, "Ablation of the
+        exploring preset") found each of these necessary over 16 + 16 systems x 10^4 periods and
+        the Gaussians' sigma^2 0.5 not (with the caption's 0.4 every basic system keeps
+        exploring), so the map's width is the printed 0.4 here; ``variance=0.5`` gives the
+        preset the earlier reports ran.
         """
         return replace(
-            cls.first_exploring(
-                centers=EXPLORING_CENTERS,
-                variance=EXPLORING_VARIANCE,
-                ed_ratio=EXPLORING_ED_RATIO,
-                learning_target="drive",
-            ),
+            cls.first_exploring(centers=EXPLORING_CENTERS, ed_ratio=EXPLORING_ED_RATIO, learning_target="drive"),
             **changes,
         )
 
