@@ -37,11 +37,10 @@ def test_presets():
     assert first["g"] == {"printed": 0.1, "used": 0.6, "source": "none"}
     # exploring adds three departures to its predecessor's
     exploring = PaperConfig.exploring().departures()
-    assert set(exploring) == set(first) | {"ed_ratio", "learning_target"}  # sigma^2 0.5 dropped by the ablation
+    # sigma^2 0.5 and the drive target dropped by the ablation
+    assert set(exploring) == set(first) | {"ed_ratio"}
     assert exploring["ed_ratio"] == {"printed": 5.0, "used": 25.0, "source": "none"}
-    assert PaperConfig.exploring(ed_ratio=5.0, learning_target="alpha", centers=FIRST_EXPLORING_CENTERS) == (
-        PaperConfig.first_exploring()
-    )
+    assert PaperConfig.exploring(ed_ratio=5.0, centers=FIRST_EXPLORING_CENTERS) == PaperConfig.first_exploring()
     note = PaperConfig.exploring().departure_note()
     assert note.startswith("departures from the printed model:") and "map moved" in note and "g 0.6" in note
 

@@ -257,18 +257,15 @@ class PaperConfig:
 
         :meth:`first_exploring`'s departures (epsilon 0.044, g 0.6, c 0.5, bounded weights) with
         B and C moved until each scores 0.01 at the waves at sigma^2 = :data:`EXPLORING_VARIANCE`
-        (:data:`EXPLORING_CENTERS`), eq (10)'s E_d falling 25 times slower than it rises (printed:
-        5) and eq (11)'s error relative to the CPG drive (``learning_target="drive"``, which the
-        authors' simulator uses too). The ablation (``docs/reproduction.md``, "Ablation of the
-        exploring preset") found each of these necessary over 16 + 16 systems x 10^4 periods and
-        the Gaussians' sigma^2 0.5 not (with the caption's 0.4 every basic system keeps
-        exploring), so the map's width is the printed 0.4 here; ``variance=0.5`` gives the
-        preset the earlier reports ran.
+        (:data:`EXPLORING_CENTERS`) and eq (10)'s E_d falling 25 times slower than it rises
+        (printed: 5). The ablation (``docs/reproduction.md``, "Ablation of the exploring preset")
+        found each of these necessary over 16 + 16 systems x 10^4 periods, and two departures the
+        preset had not: the Gaussians' sigma^2 0.5 (with the caption's 0.4 every basic system keeps
+        exploring) and eq (11)'s error relative to the CPG drive (the same verdicts with the
+        printed alpha), so both are as printed here; ``variance=0.5, learning_target="drive"``
+        gives the preset the earlier reports ran.
         """
-        return replace(
-            cls.first_exploring(centers=EXPLORING_CENTERS, ed_ratio=EXPLORING_ED_RATIO, learning_target="drive"),
-            **changes,
-        )
+        return replace(cls.first_exploring(centers=EXPLORING_CENTERS, ed_ratio=EXPLORING_ED_RATIO), **changes)
 
     @classmethod
     def authors(cls, *groups: str, **changes) -> PaperConfig:

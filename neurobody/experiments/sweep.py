@@ -98,7 +98,7 @@ CONFIGURATIONS: dict[str, tuple[str, PaperConfig]] = {
     ),
     "exploring": (
         "the exploring preset: epsilon 0.044, g 0.6, c 0.5, weights bounded, B and C moved (for sigma^2 0.5) from"
-        " the waves, E_d falling 25x slower, eq 11 relative to the drive",
+        " the waves, E_d falling 25x slower",
         PaperConfig.exploring(),
     ),
 }
