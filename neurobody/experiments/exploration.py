@@ -369,8 +369,7 @@ def confirm_locks(
     options = {**stepping.options(), "progress": False}
     sim = Simulator(circuit, config.dt, record=["controller.mu"], every=int(options["chunk"]), **options)
     check = sim.run(run.state[idx].clone(), periods * PERIOD, t0=run.t)
-    left = {int(b): bool(len(check.events["controller.exit"].of(k).time)) for k, b in enumerate(candidates)}
-    return {b: not gone for b, gone in left.items()}
+    return {int(b): not len(check.events["controller.exit"].of(k).time) for k, b in enumerate(candidates)}
 
 
 def _stats_json(s) -> dict:
