@@ -1,28 +1,35 @@
 """Recorded runs: regular samples ``[B, T]``, uneven event logs, and saved state, on disk or in memory.
 
-Layout of a run folder (format 2, :data:`~neurobody.versioning.FORMAT_VERSION`)::
+Layout of a run folder (format 3, :data:`~neurobody.versioning.FORMAT_VERSION`)::
 
-    meta.json            what ran (versions, circuit hash, configuration) and the last checkpoint
+    meta.json            what ran (versions, circuit hash, configuration) and every checkpoint
     records/             a memory-mapped TensorDict [B, T] (full precision, no pickle)
     events/NAME.f64      one row per event: batch index, time, values (raw float64)
-    state-K/             the state of checkpoint K (a memory-mapped TensorDict [B])
+    states.bin           one row per checkpoint: the state (and an external body's state)
 
-Samples are written as they are taken and events appended per checkpoint, so memory stays bounded
-whatever the duration. A checkpoint is made crash-safe by the order of its writes: the events are
-written past the rows already counted, the state goes to a new folder ``state-K``, and only then
-is ``meta.json`` replaced atomically (written to a temporary file, then renamed); the meta names
-the state folder and counts the samples and event rows (with a CRC-32 of the rows and a SHA-256
-of the state), so whatever was written after the last checkpoint is ignored. A process killed at
-any moment (SIGKILL, an out-of-memory kill, Ctrl-C) leaves the folder at its last checkpoint;
-nothing is synced to the disk itself, so a power cut may lose more.
+Samples are written as they are taken, events appended and the state appended as a row at each
+checkpoint, so memory stays bounded whatever the duration. A checkpoint is made crash-safe by the
+order of its writes: the events are written past the rows already counted, the state row past the
+rows of earlier checkpoints, the files are synced to the disk (``fsync``, unless turned off), and
+only then is ``meta.json`` replaced atomically (written to a temporary file, synced, renamed). The
+meta lists every checkpoint's *chunk*: the samples, event rows and state row written since the
+one before, with a CRC-32 of each file's part of it (and a CRC-32 of the meta itself), so:
+
+- whatever was written after the last checkpoint is ignored (a process killed at any moment,
+  SIGKILL, an out-of-memory kill, Ctrl-C, leaves the folder at its last checkpoint; with fsync, a
+  power cut too);
+- a byte changed anywhere in a record, event or state file is found on load, which names the file
+  and the chunk and loads the run at the last checkpoint before it (:class:`RunDamagedWarning`);
+  :meth:`~neurobody.simulator.Simulator.resume` then rewrites what follows.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
-import shutil
+import warnings
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -35,15 +42,24 @@ from torch import Tensor
 
 from .versioning import FORMAT_VERSION, RunMismatchError, differences, package_version
 
-__all__ = ["EventLog", "Run", "Recorder", "RunFolderError"]
+__all__ = ["EventLog", "Run", "Recorder", "RunDamagedWarning", "RunFolderError"]
 
 #: meta keys every run folder has
 _REQUIRED = ("samples", "t", "steps", "complete", "events")
+#: the meta key of the meta's own CRC-32
+_META_CRC = "meta_crc32"
+#: the file of the checkpoints' state rows
+STATES = "states.bin"
 
 
 class RunFolderError(ValueError):
     """A folder is not a run folder, or a file of one is truncated or corrupted; the message
     names the file and what is wrong with it."""
+
+
+class RunDamagedWarning(UserWarning):
+    """A run folder's file failed its checksum (or was cut short) in some checkpoint's chunk: the
+    message names the file and the chunk; the run was loaded at the last checkpoint before it."""
 
 
 @dataclass
@@ -83,11 +99,40 @@ def _file_sizes(folder: Path) -> dict[str, int]:
     return {str(p.relative_to(folder)): p.stat().st_size for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def _sync(path: Path) -> None:
+    """Push ``path``'s written bytes (those written through a memory map too) to the disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _meta_text(meta: dict) -> str:
+    """``meta`` as JSON with a CRC-32 of its content, so that a changed byte is found on load."""
+    body = {k: v for k, v in meta.items() if k != _META_CRC}
+    crc = zlib.crc32(json.dumps(body, sort_keys=True).encode())
+    return json.dumps(body | {_META_CRC: crc}, indent=1)
+
+
+def write_meta(path: Path, meta: dict, sync: bool = False) -> None:
+    """Replace the run folder ``path``'s meta by ``meta`` in one step (a reader sees the old
+    file or the new one), with its CRC-32; ``sync``: on the disk before the rename, and the
+    rename too."""
+    _write_atomic(path / "meta.json", _meta_text(meta), sync)
+
+
+def _write_atomic(path: Path, text: str, sync: bool = False) -> None:
     """Replace ``path`` by ``text`` in one step: a reader sees the old file or the new one."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
+    with open(tmp, "w") as f:
+        f.write(text)
+        if sync:
+            f.flush()
+            os.fsync(f.fileno())
     os.replace(tmp, path)
+    if sync:
+        _sync(path.parent)  # the rename itself lives in the folder's entry
 
 
 def _write_at(path: Path, offset: int, data: bytes) -> None:
@@ -100,7 +145,8 @@ def _write_at(path: Path, offset: int, data: bytes) -> None:
 
 
 def read_meta(path: Path) -> dict:
-    """The meta of the run folder ``path``, checked for the keys every run has."""
+    """The meta of the run folder ``path``, checked for the keys every run has (and for its
+    CRC-32, where it has one)."""
     file = path / "meta.json"
     if not path.is_dir():
         raise RunFolderError(f"{path} is not a run folder: {'not a folder' if path.exists() else 'no such folder'}")
@@ -113,6 +159,9 @@ def read_meta(path: Path) -> dict:
     missing = [k for k in _REQUIRED if not isinstance(meta, dict) or k not in meta]
     if missing:
         raise RunFolderError(f"{file} is not a run's meta: it lacks {', '.join(missing)}")
+    crc = meta.pop(_META_CRC, None)
+    if crc is not None and zlib.crc32(json.dumps(meta, sort_keys=True).encode()) != crc:
+        raise RunFolderError(f"{file} is corrupted: its content fails its CRC-32")
     return meta
 
 
@@ -146,7 +195,52 @@ def _load_memmap(folder: Path, sizes: dict[str, int] | None) -> TensorDict:
         raise RunFolderError(f"{folder} cannot be read ({type(err).__name__}: {err})") from None
 
 
-def _read_events(path: Path, meta: dict) -> dict[str, EventLog]:
+def _record_file(key: str | tuple[str, ...]) -> str:
+    """The file (relative to the run folder) that holds the records of ``key``."""
+    return "records/" + "/".join((key,) if isinstance(key, str) else key) + ".memmap"
+
+
+def _records_part(records: TensorDict, key, start: int, stop: int) -> bytes:
+    return records[key][:, start:stop].contiguous().numpy().tobytes()
+
+
+def _state_row(state: TensorDict, body: np.ndarray | None) -> tuple[bytes, list[dict]]:
+    """A state (and an external body's state ``[B, S]``) as one row of bytes, and its layout."""
+    parts, layout = [], []
+    for key in sorted(state.keys(include_nested=True, leaves_only=True), key=str):
+        v = state[key].detach().cpu().contiguous()
+        layout.append(
+            {"key": list((key,) if isinstance(key, str) else key), "dtype": str(v.dtype), "shape": list(v.shape)}
+        )
+        parts.append(v.numpy().tobytes())
+    if body is not None:
+        body = np.ascontiguousarray(body, dtype=np.float64)
+        layout.append({"key": None, "dtype": "torch.float64", "shape": list(body.shape)})
+        parts.append(body.tobytes())
+    return b"".join(parts), layout
+
+
+def _row_state(row: bytes, layout: list[dict]) -> tuple[TensorDict, Tensor | None]:
+    """The state and body state of a row written by :func:`_state_row`."""
+    leaves, body, offset = {}, None, 0
+    for entry in layout:
+        dtype = getattr(torch, entry["dtype"].removeprefix("torch."))
+        size = math.prod(entry["shape"]) * torch.empty((), dtype=dtype).element_size()
+        value = torch.frombuffer(bytearray(row[offset : offset + size]), dtype=dtype).reshape(entry["shape"])
+        offset += size
+        if entry["key"] is None:
+            body = value
+        else:
+            leaves[tuple(entry["key"])] = value
+    batch = next(iter(leaves.values())).shape[0]
+    state = TensorDict({}, batch_size=[batch])
+    for key, value in leaves.items():
+        state[key] = value
+    return state, body
+
+
+def _read_events_legacy(path: Path, meta: dict) -> dict[str, EventLog]:
+    """The events of a format 1 or 2 folder (counted and checksummed as a whole, if at all)."""
     rows, crcs = meta.get("event_rows"), meta.get("event_crc", {})
     events = {}
     for name, width in meta["events"].items():
@@ -163,6 +257,49 @@ def _read_events(path: Path, meta: dict) -> dict[str, EventLog]:
     return events
 
 
+def _first_damage(path: Path, meta: dict, records: TensorDict, files: dict[str, bytes]) -> tuple[int, str | None]:
+    """The last checkpoint whose chunks, and every one before, pass their CRC-32s (``files``:
+    :func:`_read_parts`), and what is wrong with the first one that does not (``None``: nothing)."""
+    rows = dict.fromkeys(meta["events"], 0)
+    samples = 0
+    for k, chunk in enumerate(meta["chunks"]):
+        where = f"the chunk of checkpoint {k} (t={chunk['t']:g}, step {chunk['steps']})"
+        parts = {STATES: (k * meta["state_row_bytes"], (k + 1) * meta["state_row_bytes"])}
+        for name, width in meta["events"].items():
+            row = (2 + width) * 8
+            parts[f"events/{name}.f64"] = (rows[name] * row, chunk["event_rows"][name] * row)
+        for file, crc in chunk["crc"].items():
+            if file.startswith("records/"):
+                key = tuple(file.removeprefix("records/").removesuffix(".memmap").split("/"))
+                data = _records_part(records, key if len(key) > 1 else key[0], samples, chunk["samples"])
+            else:
+                start, stop = parts[file]
+                if len(files[file]) < stop:
+                    return (
+                        k - 1,
+                        f"{path / file} is truncated: {where} ends at byte {stop}, past its {len(files[file])}",
+                    )
+                data = files[file][start:stop]
+            if zlib.crc32(data) != crc:
+                return k - 1, f"{path / file} is corrupted: {where} fails its CRC-32"
+        rows, samples = chunk["event_rows"], chunk["samples"]
+    return len(meta["chunks"]) - 1, None
+
+
+def _read_parts(path: Path, meta: dict) -> dict[str, bytes]:
+    """The bytes of a run folder's event files and state rows."""
+    files = {}
+    for name in meta["events"]:
+        file = path / "events" / f"{name}.f64"
+        if not file.is_file():
+            raise RunFolderError(f"{file} is missing")
+        files[f"events/{name}.f64"] = file.read_bytes()
+    if not (path / STATES).is_file():
+        raise RunFolderError(f"{path / STATES} is missing")
+    files[STATES] = (path / STATES).read_bytes()
+    return files
+
+
 @dataclass
 class Run:
     """The result of :meth:`neurobody.simulator.Simulator.run`.
@@ -176,6 +313,8 @@ class Run:
         complete: ``False`` when the run stopped early (an error or an interruption).
         path: the run folder, when the run was streamed to disk.
         meta: what ran (see :mod:`neurobody.versioning`) and how far it got.
+        body_state: a co-simulated run's external body at ``t`` (``[B, S]``, what the body's
+            ``get_state`` gave), or ``None``.
     """
 
     records: TensorDict
@@ -186,13 +325,20 @@ class Run:
     complete: bool = True
     path: Path | None = None
     meta: dict = field(default_factory=dict)
+    body_state: Tensor | None = None
 
     @classmethod
     def load(cls, path: str | Path, allow_mismatch: bool = False) -> Run:
         """Load a run folder written by a simulator (complete or not) at its last checkpoint.
 
+        Every chunk's CRC-32s are checked: where a file fails one (or is cut short), a
+        :class:`RunDamagedWarning` names the file and the chunk and the run is loaded at the
+        last checkpoint before it (incomplete, so that ``Simulator.resume`` goes on from there;
+        ``meta["damaged"]`` holds the message).
+
         Raises:
-            RunFolderError: ``path`` is not a run folder, or a file is truncated or corrupted.
+            RunFolderError: ``path`` is not a run folder, a file is missing, the records or
+                meta.json are truncated or corrupted, or the first checkpoint's chunk is damaged.
             RunMismatchError: the run was written by another version of neurobody, or in a
                 format before versioned runs (``allow_mismatch=True`` reads it anyway), or in a
                 later format.
@@ -203,7 +349,35 @@ class Run:
         records = _load_memmap(path / "records", meta.get("records_bytes"))
         if records.batch_dims != 2 or records.batch_size[1] < meta["samples"]:
             raise RunFolderError(f"{path / 'records'} holds {tuple(records.batch_size)}, fewer than {meta['samples']}")
-        events = _read_events(path, meta)
+        if "chunks" not in meta:
+            return cls._load_legacy(path, meta, records)
+        files = _read_parts(path, meta)
+        good, damage = _first_damage(path, meta, records, files)
+        if good < 0:
+            raise RunFolderError(f"{damage}; no checkpoint before it is kept")
+        if damage is not None:
+            chunk = meta["chunks"][good]
+            warnings.warn(
+                f"{damage}; loaded at checkpoint {good} (t={chunk['t']:g}, step {chunk['steps']}), the last good one"
+                " (Simulator.resume goes on from there)",
+                RunDamagedWarning,
+                stacklevel=2,
+            )
+            meta = meta | {k: chunk[k] for k in ("samples", "t", "steps", "event_rows")}
+            meta |= {"complete": False, "checkpoint": good, "chunks": meta["chunks"][: good + 1], "damaged": damage}
+        events = {}
+        for name, width in meta["events"].items():
+            data = files[f"events/{name}.f64"][: meta["event_rows"][name] * (2 + width) * 8]
+            events[name] = EventLog.from_rows(np.frombuffer(data, dtype=np.float64).copy(), width)
+        size = meta["state_row_bytes"]
+        state, body = _row_state(files[STATES][good * size : (good + 1) * size], meta["state_layout"])
+        records = records[:, : meta["samples"]]
+        return cls(records, events, state, meta["t"], meta["steps"], meta["complete"], path, meta, body)
+
+    @classmethod
+    def _load_legacy(cls, path: Path, meta: dict, records: TensorDict) -> Run:
+        """A format 1 or 2 folder: the state in a memory-mapped folder, events checked as a whole."""
+        events = _read_events_legacy(path, meta)
         state = _load_memmap(path / meta.get("state", "state"), meta.get("state_bytes")).clone()
         if "state_sha256" in meta and state_digest(state) != meta["state_sha256"]:
             raise RunFolderError(f"{path / meta['state']} is corrupted: its values fail their SHA-256")
@@ -223,14 +397,19 @@ class Run:
         for name, ev in self.events.items():
             m = (ev.batch >= start) & (ev.batch < stop)
             events[name] = EventLog(ev.batch[m] - start, ev.time[m], ev.values[m])
-        return replace(self, records=self.records[start:stop], events=events, state=self.state[start:stop])
+        body = None if self.body_state is None else self.body_state[start:stop]
+        return replace(
+            self, records=self.records[start:stop], events=events, state=self.state[start:stop], body_state=body
+        )
 
 
 class Recorder:
     """Writes samples, events and state as a run goes, to ``path`` or to memory.
 
     On disk the folder becomes a loadable run at the first :meth:`flush` (the simulator makes one
-    right after sample 0); :meth:`reopen` continues an incomplete one."""
+    right after sample 0); :meth:`reopen` continues an incomplete one. ``fsync``: each checkpoint
+    syncs its files to the disk before the meta that counts them (a power cut then loses at most
+    what followed the last checkpoint; off, it may lose more, for a scratch run's speed)."""
 
     def __init__(
         self,
@@ -241,14 +420,15 @@ class Recorder:
         event_widths: dict[str, int],
         dtype: torch.dtype,
         meta: dict,
+        fsync: bool = True,
     ) -> None:
         self.path = Path(path) if path is not None else None
         self.samples = 0
+        self.fsync = bool(fsync)
         self.meta = dict(meta, format=FORMAT_VERSION, neurobody=package_version(), events=dict(event_widths))
         self._event_rows: dict[str, list[np.ndarray]] = {name: [] for name in event_widths}
         self._rows = dict.fromkeys(event_widths, 0)
-        self._crc = dict.fromkeys(event_widths, 0)
-        self._checkpoint = 0
+        self._chunks: list[dict] = []
         template = TensorDict(
             {key: torch.zeros((), dtype=dtype).expand(batch, n_samples, *shape) for key, shape in shapes.items()},
             batch_size=[batch, n_samples],
@@ -265,15 +445,17 @@ class Recorder:
             (self.path / "events").mkdir(parents=True, exist_ok=True)
             for name in event_widths:
                 (self.path / "events" / f"{name}.f64").touch()
+            (self.path / STATES).touch()
             self.records = template.memmap_like(prefix=str(self.path / "records"), existsok=True)
         except OSError as err:
             raise OSError(err.errno, f"cannot create the run folder {self.path}: {err.strerror}") from err
         self.meta["records_bytes"] = _file_sizes(self.path / "records")
 
     @classmethod
-    def reopen(cls, path: str | Path) -> Recorder:
-        """The recorder of an incomplete run folder, at its last checkpoint, to go on writing it:
-        what was written after that checkpoint is dropped."""
+    def reopen(cls, path: str | Path, checkpoint: int | None = None, fsync: bool | None = None) -> Recorder:
+        """The recorder of an incomplete run folder at its checkpoint ``checkpoint`` (``None``:
+        the last), to go on writing it: what was written after that checkpoint is dropped.
+        ``fsync``: ``None`` keeps the run's own setting."""
         self = cls.__new__(cls)
         self.path = Path(path)
         self.meta = read_meta(self.path)
@@ -282,14 +464,16 @@ class Recorder:
                 f"{path} has run format {self.meta.get('format', 1)}; only format {FORMAT_VERSION} resumes"
             )
         self.records = _load_memmap(self.path / "records", self.meta["records_bytes"])
-        self.samples = self.meta["samples"]
+        chunks = self.meta["chunks"]
+        self._chunks = list(chunks if checkpoint is None else chunks[: checkpoint + 1])
+        last = self._chunks[-1]
+        self.samples = last["samples"]
+        self.fsync = self.meta.get("fsync", True) if fsync is None else bool(fsync)
         self._event_rows = {name: [] for name in self.meta["events"]}
-        self._rows = dict(self.meta["event_rows"])
-        self._crc = dict(self.meta["event_crc"])
-        self._checkpoint = self.meta["checkpoint"]
+        self._rows = dict(last["event_rows"])
         for name, width in self.meta["events"].items():
             os.truncate(self.path / "events" / f"{name}.f64", self._rows[name] * (2 + width) * 8)
-        self._remove_other_states()
+        os.truncate(self.path / STATES, len(self._chunks) * self.meta["state_row_bytes"])
         return self
 
     def sample(self, t: float, values: dict[tuple[str, str], Tensor]) -> None:
@@ -309,8 +493,11 @@ class Recorder:
         rows = torch.cat([batch[:, None].double(), time[:, None].double(), values.double()], dim=1).cpu().numpy()
         self._event_rows.setdefault(name, []).append(rows)
 
-    def flush(self, state: TensorDict, t: float, steps: int, complete: bool) -> None:
-        """Save a checkpoint: the events so far, the state, and how far the run got.
+    def flush(
+        self, state: TensorDict, t: float, steps: int, complete: bool, body_state: np.ndarray | None = None
+    ) -> None:
+        """Save a checkpoint: the events so far, the state (and ``body_state``, an external
+        body's), and how far the run got.
 
         Raises:
             OSError: a write failed (e.g. the disk is full); the message names the folder, which
@@ -319,7 +506,7 @@ class Recorder:
         if self.path is None:
             return
         try:
-            self._save(state, t, steps, complete)
+            self._save(state, t, steps, complete, body_state)
         except OSError as err:
             kept = f"t={self.meta['t']:g}, step {self.meta['steps']}" if "t" in self.meta else "none"
             raise OSError(
@@ -327,51 +514,59 @@ class Recorder:
                 f"saving the run in {self.path} failed ({err.strerror}); its last checkpoint ({kept}) is kept",
             ) from err
 
-    def _save(self, state: TensorDict, t: float, steps: int, complete: bool) -> None:
-        for name, chunks in self._event_rows.items():
-            if chunks:
-                data = np.concatenate(chunks).astype(np.float64, copy=False).tobytes()
-                offset = self._rows[name] * (2 + self.meta["events"][name]) * 8
-                _write_at(self.path / "events" / f"{name}.f64", offset, data)
-                self._rows[name] += sum(len(c) for c in chunks)
-                self._crc[name] = zlib.crc32(data, self._crc[name])
-                chunks.clear()
-        folder = f"state-{self._checkpoint + 1}"
-        if (self.path / folder).exists():
-            shutil.rmtree(self.path / folder)
-        state.memmap(prefix=str(self.path / folder))
+    def _save(self, state: TensorDict, t: float, steps: int, complete: bool, body_state: np.ndarray | None) -> None:
+        # nothing changes in self before the meta is written: a failed write leaves the
+        # recorder at its last checkpoint, as the folder
+        crc, rows = {}, dict(self._rows)
+        for name, width in self.meta["events"].items():
+            chunks = self._event_rows.get(name, [])
+            data = np.concatenate(chunks).astype(np.float64, copy=False).tobytes() if chunks else b""
+            if data:
+                _write_at(self.path / "events" / f"{name}.f64", rows[name] * (2 + width) * 8, data)
+                rows[name] += sum(len(c) for c in chunks)
+            crc[f"events/{name}.f64"] = zlib.crc32(data)
+        start = self._chunks[-1]["samples"] if self._chunks else 0
+        keys = list(self.records.keys(include_nested=True, leaves_only=True))
+        for key in keys:
+            crc[_record_file(key)] = zlib.crc32(_records_part(self.records, key, start, self.samples))
+        row, layout = _state_row(state, body_state)
+        if "state_layout" not in self.meta:
+            self.meta |= {"state_layout": layout, "state_row_bytes": len(row)}
+        elif layout != self.meta["state_layout"]:
+            raise ValueError(f"the state's layout changed within the run: {layout} after {self.meta['state_layout']}")
+        _write_at(self.path / STATES, len(self._chunks) * len(row), row)
+        crc[STATES] = zlib.crc32(row)
+        if self.fsync:
+            for file in [_record_file(k) for k in keys] + [f"events/{n}.f64" for n in self.meta["events"]]:
+                _sync(self.path / file)
+            _sync(self.path / STATES)
+        chunk = {"samples": self.samples, "t": t, "steps": steps, "event_rows": rows, "crc": crc}
         meta = dict(
             self.meta,
             samples=self.samples,
             t=t,
             steps=steps,
             complete=complete,
-            checkpoint=self._checkpoint + 1,
-            state=folder,
-            state_bytes=_file_sizes(self.path / folder),
-            state_sha256=state_digest(state),
-            event_rows=dict(self._rows),
-            event_crc=dict(self._crc),
+            checkpoint=len(self._chunks),
+            event_rows=dict(rows),
+            chunks=[*self._chunks, chunk],
+            fsync=self.fsync,
         )
-        _write_atomic(self.path / "meta.json", json.dumps(meta, indent=1))
-        self.meta = meta
-        self._checkpoint += 1
-        self._remove_other_states()
+        write_meta(self.path, meta, sync=self.fsync)
+        self.meta, self._rows = meta, rows
+        self._chunks.append(chunk)
+        for chunks in self._event_rows.values():
+            chunks.clear()
         # mapped anew, so that the pages written so far leave the process: its resident memory
         # stays flat however long the run (they stay in the page cache, for the kernel to evict)
         self.records = TensorDict.load_memmap(self.path / "records")
 
-    def _remove_other_states(self) -> None:
-        """Remove state folders the meta does not name (older checkpoints, or one whose meta was
-        never written)."""
-        for p in self.path.glob("state*"):
-            if p.name != self.meta.get("state"):
-                shutil.rmtree(p) if p.is_dir() else p.unlink()
-
-    def result(self, state: TensorDict, t: float, steps: int, complete: bool) -> Run:
+    def result(
+        self, state: TensorDict, t: float, steps: int, complete: bool, body_state: np.ndarray | None = None
+    ) -> Run:
         """The :class:`Run` of what was recorded."""
         if self.path is not None:
-            self.flush(state, t, steps, complete)
+            self.flush(state, t, steps, complete, body_state)
             return Run.load(self.path)
         events = {
             name: EventLog.from_rows(np.concatenate(chunks) if chunks else np.zeros((0, 2 + w)), w)
@@ -379,7 +574,8 @@ class Recorder:
             for w in (self.meta["events"][name],)
         }
         meta = dict(self.meta, samples=self.samples, t=t, steps=steps, complete=complete)
-        return Run(self.records[:, : self.samples], events, state, t, steps, complete, None, meta)
+        body = None if body_state is None else torch.from_numpy(np.array(body_state, dtype=np.float64))
+        return Run(self.records[:, : self.samples], events, state, t, steps, complete, None, meta, body)
 
 
 def n_samples(steps: int, every: int) -> int:

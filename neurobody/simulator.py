@@ -88,7 +88,8 @@ class Simulator:
             :class:`~neurobody.body.HeldBody` block ``body_block`` and held while the circuit
             takes ``control_steps`` steps of ``dt``; then the body advances over the control
             step under the command the held body reads. ``every`` must be a multiple of
-            ``control_steps``. The body's own state is not part of a saved run. With
+            ``control_steps``. A streamed run's checkpoints save the body's state too (where it has
+            ``get_state``/``set_state``), so that :meth:`resume` continues it. With
             ``compile="fused"`` and a body that has C entry points
             (:meth:`~neurobody.body.ExternalBody.compiled`, e.g. a MuJoCo body's ``"native"``
             backend), one call of the C++ loop runs ``chunk // every`` samples' worth of
@@ -467,6 +468,7 @@ class Simulator:
         out_dir: str | Path | None = None,
         progress: bool | None = None,
         meta: dict | None = None,
+        fsync: bool = True,
     ) -> Run:
         """Run every system of ``state`` for ``duration`` seconds from time ``t0``.
 
@@ -475,6 +477,11 @@ class Simulator:
         ``checkpoint_seconds``, at the end, and when the run stops early; :meth:`Run.load` reads
         the folder back at its last checkpoint, :meth:`resume` continues an incomplete one in
         place, and ``run(loaded.state, more, t0=loaded.t, out_dir=new)`` extends a complete one.
+        A co-simulated run's checkpoints hold its body's state too (where the body has
+        ``get_state`` and ``set_state``, as :class:`~bodies.mujoco_body.MujocoBody`), so it
+        resumes as well. ``fsync``: each checkpoint's files reach the disk before the meta that
+        counts them (off: faster for a scratch run; a power cut may then lose more than what
+        followed the last checkpoint).
 
         Raises:
             SimulationError: a NaN or Inf appeared; the message names the block, state key and
@@ -490,27 +497,39 @@ class Simulator:
         yc, yd = self._prepare(state)
         widths = self._event_widths(yc, yd, t0)
         info = self._configuration(yc, t0, duration) | (meta or {})
-        recorder = Recorder(out_dir, batch_of(yc), n_samples(steps, self.every), self._shapes, widths, yc.dtype, info)
+        shape = (batch_of(yc), n_samples(steps, self.every))
+        recorder = Recorder(out_dir, *shape, self._shapes, widths, yc.dtype, info, fsync=fsync)
         recorder.sample(t0, self._read(yc, yd))
-        recorder.flush(self.circuit.to_tensordict(yc, yd), t0, 0, False)
+        recorder.flush(self.circuit.to_tensordict(yc, yd), t0, 0, False, self._body_state())
         return self._stream(recorder, yc, yd, t0, steps, 0, progress)
 
-    def resume(self, path: str | Path, progress: bool | None = None, allow_mismatch: bool = False) -> Run:
+    def resume(
+        self, path: str | Path, progress: bool | None = None, allow_mismatch: bool = False, fsync: bool | None = None
+    ) -> Run:
         """Continue the incomplete run in folder ``path`` from its last checkpoint, in place, to the
         duration it was started with; on CPU the result is bit for bit the run that was never
-        interrupted. A complete run is returned as it is.
+        interrupted (fused or not, co-simulated or not: a co-simulated run's body is put back in
+        the state its checkpoint saved). A complete run is returned as it is. A folder whose
+        file fails its checksum goes on from the last good checkpoint (see
+        :meth:`~neurobody.recording.Run.load`). ``fsync``: ``None`` keeps the run's setting.
 
         Raises:
             RunMismatchError: the run was made by another circuit (structure or parameters),
                 configuration, dtype, batch or version of neurobody or torch; the message lists
                 each difference (``allow_mismatch=True`` continues anyway).
             RunFolderError: ``path`` is not a run folder, or a file is truncated or corrupted.
+            ValueError: the run is co-simulated and its checkpoint holds no state of the body
+                (a body without ``get_state``), or this simulator has no body for it.
         """
-        if self.body is not None:
-            raise ValueError("a co-simulated run cannot be resumed: the external body's state is not saved")
         saved = Run.load(path, allow_mismatch=allow_mismatch)
         if saved.complete:
             return saved
+        if (self.body is None) != (saved.body_state is None):
+            raise ValueError(
+                f"{path} cannot be resumed by this simulator: the run saved {'no' if saved.body_state is None else 'a'}"
+                f" body state, and this simulator has {'a' if self.body is not None else 'no'} body"
+                + (f" ({type(self.body).__name__} has no get_state)" if self._body_state() is None else "")
+            )
         yc, yd = self._prepare(saved.state)
         t0, duration = saved.meta["t0"], saved.meta["duration"]
         current = self._configuration(yc, t0, duration) | {"events": self._event_widths(yc, yd, t0)}
@@ -519,8 +538,16 @@ class Simulator:
             raise RunMismatchError(
                 f"{path} was not made by this simulator ({'; '.join(found)}); allow_mismatch=True continues anyway"
             )
-        recorder = Recorder.reopen(path)
+        recorder = Recorder.reopen(path, checkpoint=saved.meta["checkpoint"], fsync=fsync)
+        if self.body is not None:
+            self.body.set_state(saved.body_state.numpy())
         return self._stream(recorder, yc, yd, t0, self.steps_of(duration), saved.steps, progress)
+
+    def _body_state(self):
+        """The external body's state to save with a checkpoint (``None``: no body, or one that
+        cannot give its state)."""
+        get = getattr(self.body, "get_state", None)
+        return None if get is None else get()
 
     def _prepare(self, state: TensorDict) -> tuple[Tensor, Tensor]:
         """Check a state against the circuit and pack it; the circuit's parameters move to the
@@ -562,12 +589,30 @@ class Simulator:
             "circuit_hash": circuit_hash(self.circuit),
             "torch": torch.__version__,
             "scheme": self._scheme(),
+            "body": self._body_description(),
+        }
+
+    def _body_description(self) -> dict | None:
+        """What a resumed co-simulation must share with the run: the body's kind, size, physics
+        step and damage schedule."""
+        if self.body is None:
+            return None
+        return {
+            "type": type(self.body).__name__,
+            "batch": self.body.batch_size,
+            "n_muscles": self.body.n_muscles,
+            "physics_dt": getattr(self.body, "physics_dt", None),
+            "damage": [repr(d) for d in getattr(self.body, "damage", ())],
         }
 
     def _stream(self, recorder: Recorder, yc: Tensor, yd: Tensor, t0: float, steps: int, done: int, progress) -> Run:
         """Step from step ``done`` to ``steps`` (times ``t0 + i dt``, chunks aligned from step 0, so
         a resumed run takes the same chunks), sampling, logging events and saving checkpoints."""
         last_save = time.monotonic()
+        # true while the body may be ahead of (yc, yd, done): a Ctrl-C then keeps the last
+        # checkpoint, whose body state matches its neural state, and an error saves the records
+        # without a body state (that run cannot be resumed)
+        stepping = False
         bar = tqdm(
             total=steps, initial=done, unit="step", disable=not (self.progress if progress is None else progress)
         )
@@ -575,13 +620,16 @@ class Simulator:
             while done < steps:
                 skip = done % self.every
                 t_start = t0 + done * self.dt
+                stepping = self.body is not None  # the fused co-simulation moves it inside
                 # a body that fails in a chunk leaves the last state at t_start, where the records end
                 coupled = self._coupled_chunk(yc, yd, t0, done, steps, skip) if self.body is not None else None
                 if coupled is not None:
                     n, yc_new, yd_new, rows, samples, finite = coupled
                     if not bool(finite):
-                        self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done, n)
+                        # the body has moved past yc, yd: the failed run keeps no body state
+                        self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done, n, with_body=False)
                 else:
+                    stepping = False
                     n = min(self.chunk, steps - done)
                     if self.body is not None:
                         yc, yd = self.circuit.assign(yc, yd, self._command.block, self.body.observe())
@@ -589,10 +637,12 @@ class Simulator:
                     if not bool(finite):
                         self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done, n)
                     if self.body is not None:
+                        stepping = True
                         self.body.advance(self._command_value(yc_new, yd_new), n * self.dt)
                 due = (skip + n) // self.every  # samples in this chunk
                 yc, yd = yc_new, yd_new
                 done += n
+                stepping = False
                 for name, b_idx, t, v in rows:
                     recorder.events(name, b_idx, t, v)
                 if due and samples is not None and (self._samples_per_call > 1 or coupled is not None):
@@ -604,19 +654,23 @@ class Simulator:
                     recorder.sample(t0 + done * self.dt, samples if samples is not None else self._read(yc, yd))
                 bar.update(n)
                 if recorder.path is not None and time.monotonic() - last_save >= self.checkpoint_seconds:
-                    recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
+                    state = self.circuit.to_tensordict(yc, yd)
+                    recorder.flush(state, t0 + done * self.dt, done, False, self._body_state())
                     last_save = time.monotonic()
-        except BaseException:
+        except BaseException as error:
             # an interruption or error: keep what was recorded and the last finite state; if this
             # save fails too (a full disk), the folder keeps its last checkpoint and the first
             # error is the one to report
-            if recorder.path is not None:
+            if recorder.path is not None and not (stepping and isinstance(error, KeyboardInterrupt)):
                 with contextlib.suppress(OSError):
-                    recorder.flush(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, False)
+                    state = self.circuit.to_tensordict(yc, yd)
+                    body = None if stepping else self._body_state()
+                    recorder.flush(state, t0 + done * self.dt, done, False, body)
             raise
         finally:
             bar.close()
-        return recorder.result(self.circuit.to_tensordict(yc, yd), t0 + done * self.dt, done, True)
+        state = self.circuit.to_tensordict(yc, yd)
+        return recorder.result(state, t0 + done * self.dt, done, True, self._body_state())
 
     def _scheme(self) -> str:
         if self.body is None:
@@ -642,11 +696,14 @@ class Simulator:
                 fused.refresh()  # the run's circuit.to() may have replaced buffers
         return {name: spec[0] for name, spec in self._event_specs.items()}
 
-    def _fail(self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int, n: int) -> None:
+    def _fail(
+        self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int, n: int, with_body: bool = True
+    ) -> None:
         where = self.circuit.locate_nonfinite(yc_bad, yd_bad)
         key, elems = where if where is not None else ("?", [])
         t_end = t_start + n * self.dt
-        run = recorder.result(self.circuit.to_tensordict(yc, yd), t_start, done, False)
+        body = self._body_state() if with_body else None
+        run = recorder.result(self.circuit.to_tensordict(yc, yd), t_start, done, False, body)
         saved = (
             f"; recorded data and the last finite state (t={t_start:g}) are in {recorder.path}" if recorder.path else ""
         )

@@ -16,8 +16,10 @@ import torch
 
 __all__ = ["FORMAT_VERSION", "RunMismatchError", "circuit_hash", "differences", "package_version"]
 
-#: The layout of a run folder; format 1 (before versioned runs) had no ``format`` key.
-FORMAT_VERSION = 2
+#: The layout of a run folder; format 1 (before versioned runs) had no ``format`` key, formats 1 and 2
+#: kept the last checkpoint's state in a folder, format 3 every checkpoint's as a row of ``states.bin``
+#: with a CRC-32 per checkpoint and file.
+FORMAT_VERSION = 3
 
 #: Simple attribute types that configure a block beside its buffers (e.g. ``ed_rule``).
 _SETTINGS = (str, int, float, bool, tuple, type(None))

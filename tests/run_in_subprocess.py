@@ -3,9 +3,10 @@
     python -m tests.run_in_subprocess crash OUT --kill-at K   # SIGKILL itself at the recorder's K-th write
     python -m tests.run_in_subprocess crash OUT --steps N     # a long run, for a kill from outside
     python -m tests.run_in_subprocess paper OUT --seed S      # a seeded run of the paper's circuit; prints its digest
+    python -m tests.run_in_subprocess robot OUT --robot swimmer --kill-at K   # a fused co-simulation, killed
 
 The writes counted by ``--kill-at`` are every call of the recorder's file-writing steps (a
-sample, an events write, the meta's atomic replace, the removal of the previous state); at the
+sample, an events or state-row write, the meta's atomic replace); at the
 K-th one the process writes half of what that call would write, then kills itself, so the folder
 is left as a crash in the middle of that write would leave it.
 """
@@ -70,22 +71,72 @@ def count_writes(kill_at: int | None = None, patch=setattr) -> list[int]:
 
         return wrapped
 
-    write_at, write_atomic, sample = rec._write_at, rec._write_atomic, Recorder.sample
+    write_at, write_atomic, sample, sample_many = (
+        rec._write_at,
+        rec._write_atomic,
+        Recorder.sample,
+        Recorder.sample_many,
+    )
     patch(rec, "_write_at", hook(write_at, lambda path, offset, data: write_at(path, offset, data[: len(data) // 2])))
     patch(
         rec,
         "_write_atomic",
-        hook(write_atomic, lambda path, text: path.with_name(path.name + ".tmp").write_text(text[: len(text) // 2])),
+        hook(
+            write_atomic,
+            lambda path, text, sync=False: path.with_name(path.name + ".tmp").write_text(text[: len(text) // 2]),
+        ),
     )
-    patch(Recorder, "_remove_other_states", hook(Recorder._remove_other_states, lambda self: None))
 
     def half_sample(self, t, values):
         # one key of the sample written, the others not: a sample cut in the middle
         key, v = next(iter(values.items()))
         self.records[key][:, self.samples] = v
 
+    def half_samples(self, times, values):
+        key, v = next(iter(values.items()))
+        self.records[key][:, self.samples : self.samples + len(times) // 2 + 1] = v[: len(times) // 2 + 1].transpose(
+            0, 1
+        )
+
     patch(Recorder, "sample", hook(sample, half_sample))
+    patch(Recorder, "sample_many", hook(sample_many, half_samples))
     return calls
+
+
+#: the robot resume test's co-simulation: copies, simulated seconds, neural steps per control step
+ROBOT_BATCH, ROBOT_SECONDS, ROBOT_CONTROL = 2, 3.0, 2
+
+
+def robot_simulator(robot: str, checkpoint_seconds: float = 0.0) -> Simulator:
+    """A fused co-simulation of ``robot`` ("swimmer" or "quadruped"): ROBOT_BATCH copies, one basic
+    and one learning, from seeded phases, a checkpoint after every fused call by default."""
+    from neurobody.architectures import paper_circuit
+    from neurobody.body import HeldBody
+    from neurobody.experiments.robots import EXPLORATION_KEYS, QUADRUPED, SWIMMER, robot_config
+
+    spec = {"swimmer": SWIMMER, "quadruped": QUADRUPED}[robot]
+    body = spec.make_body(ROBOT_BATCH)
+    learning = torch.tensor([0.0, 1.0], dtype=torch.float64)
+    config = robot_config(spec.tau, speed_scale=20.0, learning=learning)
+    gen = torch.Generator().manual_seed(7)
+    phases = (2 * torch.rand(ROBOT_BATCH, body.n_muscles, generator=gen, dtype=torch.float64) - 1) * torch.pi
+    circuit = paper_circuit(HeldBody.like(body), config, initial_phase=phases)
+    return Simulator(
+        circuit,
+        config.dt,
+        record=EXPLORATION_KEYS,
+        every=10,
+        control_steps=ROBOT_CONTROL,
+        body=body,
+        compile="fused",
+        checkpoint_seconds=checkpoint_seconds,
+        progress=False,
+    )
+
+
+def robot_run(robot: str, out: Path, seconds: float = ROBOT_SECONDS) -> Run:
+    sim = robot_simulator(robot)
+    return sim.run(sim.circuit.initial_state(ROBOT_BATCH), seconds, out_dir=out)
 
 
 def digest(run: Run) -> str:
@@ -117,17 +168,22 @@ def paper_run(out: Path, seed: int, steps: int = 200) -> Run:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("what", choices=["crash", "paper"])
+    p.add_argument("what", choices=["crash", "paper", "robot"])
     p.add_argument("out", type=Path)
     p.add_argument("--kill-at", type=int)
     p.add_argument("--steps", type=int, default=STEPS)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--robot", choices=["swimmer", "quadruped"], default="swimmer")
     args = p.parse_args()
     torch.set_num_threads(1)
     if args.what == "crash":
         if args.kill_at is not None:
             count_writes(args.kill_at)
         crash_run(args.out, args.steps)
+    elif args.what == "robot":
+        if args.kill_at is not None:
+            count_writes(args.kill_at)
+        robot_run(args.robot, args.out)
     else:
         print(digest(paper_run(args.out, args.seed)))
 

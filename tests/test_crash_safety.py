@@ -1,23 +1,29 @@
 """Crash-safe run folders: a streamed run killed with SIGKILL at any moment loads as a consistent
 run (records, events and state at one checkpoint), and resuming it gives the uninterrupted run
-bit for bit (CPU). The kills are placed by progress, never by wall time: the child process kills
-itself at its recorder's K-th write (K drawn at random from the writes such a run makes), or the
-parent kills it once the run's meta reports a given step."""
+bit for bit (CPU), a fused MuJoCo co-simulation too; a byte changed in, or a cut through, any
+record, event or state file is found by its chunk's CRC-32, named, and the run loads at the last
+good checkpoint and resumes from it. The kills are placed by progress, never by wall time: the
+child process kills itself at its recorder's K-th write (K drawn at random from the writes such
+a run makes), or the parent kills it once the run's meta reports a given step."""
 
 from __future__ import annotations
 
 import os
 import random
+import re
+import shutil
 import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
-from neurobody.recording import Run, RunFolderError, read_meta
+from neurobody.recording import Run, RunDamagedWarning, RunFolderError, read_meta
 from tests import run_in_subprocess as child
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,3 +125,78 @@ def test_sigkill_from_outside_at_a_given_step(tmp_path):
     resumed = sim.resume(folder)
     again = sim.run(sim.circuit.initial_state(3), steps * child.DT, out_dir=tmp_path / "whole")
     _assert_same(resumed, again)
+
+
+def _flip_late(path: Path, back: int) -> None:
+    """Change one byte ``back`` bytes before the end of ``path`` (in a late checkpoint's chunk)."""
+    data = bytearray(path.read_bytes())
+    data[len(data) - back] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+def _cut(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+#: id -> (the damage, the file it names); the records' osc.q is [3, 41, 1] float64: 4 bytes
+#: before batch 0's end is its last sample, in the last chunk
+DAMAGED_CHUNKS = {
+    "records byte changed": (lambda f: _flip_late(f / "records/osc/q.memmap", 2 * 41 * 8 + 4), "records/osc/q.memmap"),
+    "events byte changed": (lambda f: _flip_late(f / "events/count.up.f64", 4), "events/count.up.f64"),
+    "state byte changed": (lambda f: _flip_late(f / "states.bin", 4), "states.bin"),
+    "events file cut": (lambda f: _cut(f / "events/count.up.f64"), "events/count.up.f64"),
+    "states file cut": (lambda f: _cut(f / "states.bin"), "states.bin"),
+}
+
+
+@pytest.mark.parametrize("case", list(DAMAGED_CHUNKS))
+def test_a_damaged_chunk_is_named_and_the_run_resumes_from_the_last_good_checkpoint(case, whole, tmp_path):
+    damage, file = DAMAGED_CHUNKS[case]
+    folder = tmp_path / "run"
+    shutil.copytree(whole.path, folder)
+    damage(folder)
+    named = rf"{re.escape(file)} is (corrupted|truncated): the chunk of checkpoint (\d+) \(t=[0-9.]+, step \d+\)"
+    with pytest.warns(RunDamagedWarning, match=named) as caught:
+        saved = Run.load(folder)
+    bad = int(re.search(named, str(caught[0].message)).group(2))
+    assert saved.meta["checkpoint"] == bad - 1 and saved.meta["damaged"]
+    _assert_consistent(saved)
+    with pytest.warns(RunDamagedWarning, match=named):
+        resumed = child.crash_simulator().resume(folder)
+    _assert_same(resumed, whole)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RunDamagedWarning)  # rewritten whole: nothing damaged now
+        _assert_same(Run.load(folder), whole)
+
+
+def test_a_cut_records_file_is_named(whole, tmp_path):
+    """Records are preallocated: a shorter file is refused by its size (mapped, it would read zeros)."""
+    folder = tmp_path / "run"
+    shutil.copytree(whole.path, folder)
+    _cut(folder / "records/osc/q.memmap")
+    with pytest.raises(RunFolderError, match=r"records/osc/q\.memmap is truncated or corrupted: \d+ bytes, expected"):
+        Run.load(folder)
+
+
+@pytest.mark.parametrize("robot", ["swimmer"])
+def test_a_fused_robot_run_killed_at_random_resumes_bit_for_bit(robot, tmp_path):
+    """The co-simulated swimmer (MuJoCo in the fused loop, ROBOT_BATCH copies): killed with
+    SIGKILL at random writes, its folder resumes, the body put back from the checkpoint's
+    MuJoCo state, to the records, events, neural state and MuJoCo state of the run never
+    interrupted."""
+    with pytest.MonkeyPatch.context() as m:
+        calls = child.count_writes(patch=m.setattr)
+        whole = child.robot_run(robot, tmp_path / "whole")
+    draws = sorted(random.Random(SEED).sample(range(3, calls[0] + 1), 2))
+    procs = {k: _start("robot", str(tmp_path / f"kill{k}"), "--robot", robot, "--kill-at", str(k)) for k in draws}
+    for k, proc in procs.items():
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == -signal.SIGKILL, f"kill at write {k} of {calls[0]}: rc {proc.returncode}\n{err}"
+    for k in draws:
+        saved = Run.load(tmp_path / f"kill{k}")
+        assert not saved.complete and saved.body_state is not None, k
+        sim = child.robot_simulator(robot)
+        resumed = sim.resume(tmp_path / f"kill{k}")
+        _assert_same(resumed, whole)
+        assert torch.equal(resumed.body_state, whole.body_state), k
+        np.testing.assert_array_equal(sim.body.get_state(), whole.body_state.numpy())

@@ -20,7 +20,7 @@ from neurobody import Block, Circuit, Port, WiringError
 from neurobody import recording as recording_module
 from neurobody.blocks import CPG, SAM, LandscapePerformance, LowPass
 from neurobody.body import HeldBody
-from neurobody.recording import Run, RunFolderError
+from neurobody.recording import Run, RunFolderError, read_meta, write_meta
 from neurobody.simulator import Simulator
 from neurobody.versioning import RunMismatchError
 from tests import run_in_subprocess as child
@@ -370,13 +370,16 @@ def test_resume_keeps_the_dtype(tmp_path):
     _assert_same(resumed, reference)
 
 
-def test_resume_of_a_cosimulated_run_is_refused(tmp_path):
+def test_resume_of_a_cosimulated_run_is_refused_without_a_body_state(tmp_path):
+    """A run that saved no body state (none had one, or the body has no get_state) cannot be
+    continued by a co-simulation: its body would start from the wrong state."""
+    _interrupt(child.crash_simulator(), tmp_path / "run")
     circuit = Circuit({"body": HeldBody(2)}, disconnected=["body.command"])
     sim = Simulator(circuit, dt=0.01, body=object(), control_steps=1, progress=False)
     with pytest.raises(
-        ValueError, match="a co-simulated run cannot be resumed: the external body's state is not saved"
+        ValueError, match=r"saved no body state, and this simulator has a body \(object has no get_state"
     ):
-        sim.resume(tmp_path)
+        sim.resume(tmp_path / "run")
 
 
 def _other_circuit(change: str) -> Simulator:
@@ -391,8 +394,9 @@ def _other_circuit(change: str) -> Simulator:
 
 
 def _edit_meta(folder: Path, **changes) -> None:
-    meta = json.loads((folder / "meta.json").read_text())
-    (folder / "meta.json").write_text(json.dumps(meta | changes))
+    """Change the saved meta as another version or configuration would have written it (with
+    its CRC-32 made anew, so that only the change is seen)."""
+    write_meta(folder, read_meta(folder) | changes)
 
 
 #: id -> (the simulator that resumes, an edit of the saved meta, a regex the refusal matches)
@@ -420,7 +424,7 @@ MISMATCH = {
         {"neurobody": "0.0.1"},
         r"written by another neurobody \(neurobody: saved '0\.0\.1', now '0\.1\.0'\); pass allow_mismatch=True",
     ),
-    "later format": (child.crash_simulator, {"format": 99}, r"run format 99; this neurobody reads formats up to 2"),
+    "later format": (child.crash_simulator, {"format": 99}, r"run format 99; this neurobody reads formats up to 3"),
 }
 
 
@@ -446,12 +450,13 @@ def test_format_1_run_loads_when_allowed(whole, tmp_path):
     folder = tmp_path / "old"
     shutil.copytree(whole.path, folder)
     meta = json.loads((folder / "meta.json").read_text())
-    (folder / meta["state"]).rename(folder / "state")
-    new_keys = ("format", "neurobody", "checkpoint", "state", "state_bytes", "state_sha256", "event_rows")
-    for key in (*new_keys, "event_crc", "records_bytes"):
+    (folder / "states.bin").unlink()
+    whole.state.memmap(prefix=str(folder / "state"))
+    new_keys = ("format", "neurobody", "checkpoint", "chunks", "state_layout", "state_row_bytes", "event_rows")
+    for key in (*new_keys, "fsync", "meta_crc32", "records_bytes"):
         del meta[key]
     (folder / "meta.json").write_text(json.dumps(meta))
-    with pytest.raises(RunMismatchError, match=r"format: saved None, now 2; neurobody: saved None"):
+    with pytest.raises(RunMismatchError, match=r"format: saved None, now 3; neurobody: saved None"):
         Run.load(folder)
     _assert_same(Run.load(folder, allow_mismatch=True), whole)
 
@@ -484,25 +489,17 @@ DAMAGE = {
         lambda f: (f / "records" / "osc" / "q.memmap").unlink(),
         r"q\.memmap is truncated or corrupted: missing",
     ),
-    "events file truncated": (
-        lambda f: _truncate(f / "events" / "count.up.f64"),
-        r"count\.up\.f64 is truncated: \d+ rows, meta\.json counts \d+",
-    ),
-    "events file corrupted": (
-        lambda f: _flip(f / "events" / "count.up.f64"),
-        r"count\.up\.f64 is corrupted: its first \d+ rows fail their CRC-32",
-    ),
     "events file missing": (lambda f: (f / "events" / "count.up.f64").unlink(), r"count\.up\.f64 is missing"),
-    "state file truncated": (
-        lambda f: _truncate(_first(f, "state-*/osc/q.memmap")),
-        r"state-\d+/osc/q\.memmap is truncated or corrupted",
+    "first state row corrupted": (
+        lambda f: _flip(f / "states.bin", at=3),
+        r"states\.bin is corrupted: the chunk of checkpoint 0 \(t=0, step 0\) fails its CRC-32; no checkpoint before",
     ),
-    "state file corrupted": (
-        lambda f: _flip(_first(f, "state-*/osc/q.memmap"), at=3),
-        r"state-\d+ is corrupted: its values fail their SHA-256",
-    ),
-    "state folder missing": (lambda f: shutil.rmtree(_first(f, "state-*")), r"state-\d+ is missing"),
+    "states file missing": (lambda f: (f / "states.bin").unlink(), r"states\.bin is missing"),
     "meta.json truncated": (lambda f: _truncate(f / "meta.json"), r"meta\.json is corrupted \(not JSON"),
+    "meta.json with a changed digit": (
+        lambda f: (f / "meta.json").write_text((f / "meta.json").read_text().replace('"steps": 400', '"steps": 401')),
+        r"meta\.json is corrupted: its content fails its CRC-32",
+    ),
     "meta.json of something else": (
         lambda f: (f / "meta.json").write_text('{"name": "a notebook"}'),
         r"meta\.json is not a run's meta: it lacks samples, t, steps, complete, events",
