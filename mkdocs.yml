@@ -40,6 +40,7 @@ nav:
       - The paper's circuit by hand: tutorial_circuit.md
       - Your own blocks: tutorial_custom_block.md
       - Your own MJCF body: tutorial_mjcf_body.md
+      - Coupling matrices, the fused path and gradients: tutorial_networks.md
   - Reproduction:
       - Claim by claim: reproduction.md
       - Where the paper is under-specified: paper_gaps.md

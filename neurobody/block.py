@@ -114,8 +114,20 @@ class Block(nn.Module):
       :meth:`refine_initial_state`;
     * :meth:`update` -- only for blocks with discrete updates (set ``has_update = True``).
 
-    Parameters are buffers made with :func:`register_parameters` (float64; the circuit casts
-    them to the run's dtype), so ``block.to(dtype)`` and per-batch sweeps work alike.
+    What a block holds is declared, never guessed from a tensor's shape:
+
+    * a **per-system parameter** (one value per system of a batch: a sweep) is registered with
+      :func:`register_parameters` (scalars, ``[B]``, ``[B, units]``) or
+      :meth:`register_per_system` (any ``[B, *shape]``, e.g. a per-system matrix ``[B, n, n]``);
+      inside a step it is seen as ``[B, *shape]`` (one system's row on the fused path);
+    * a **shared constant** (a coupling matrix ``[n, n]``, a lookup table, an index permutation)
+      is registered with :meth:`register_constant`, or with ``register_buffer`` as in any
+      ``nn.Module``: it is the same for every system and never sliced;
+    * an ``nn.Parameter`` is a shared constant too; one that requires a gradient is stepped
+      eagerly (the compiled paths do not differentiate).
+
+    Floating values are float64; the circuit casts them to the run's dtype, so
+    ``block.to(dtype)`` and per-batch sweeps work alike.
 
     All of these are pure: no ``dt`` in ``derivative``, no mutation of the module or the inputs.
     """
@@ -127,6 +139,8 @@ class Block(nn.Module):
         self.state_ports: tuple[Port, ...] = ()
         self.input_ports: tuple[Port, ...] = ()
         self.output_ports: tuple[Port, ...] = ()
+        #: the buffers that hold one value per system (see :meth:`register_per_system`)
+        self._per_system: set[str] = set()
 
     # -- dynamics ---------------------------------------------------------------------------
     def derivative(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
@@ -171,9 +185,53 @@ class Block(nn.Module):
         table = {"state": self.state_ports, "input": self.input_ports, "output": self.output_ports}
         return {p.name: p for p in table[kind]}
 
+    def register_constant(self, name: str, value: float | Tensor) -> None:
+        """Hold ``value`` as a constant shared by every system of a batch, of any shape (a
+        coupling matrix ``[n, n]``, a lookup table, an index permutation): a buffer that is never
+        sliced per system. A floating value is stored as float64 (the circuit casts it to the
+        run's dtype); an integer or bool one keeps its dtype.
+
+        Raises:
+            ValueError: ``value`` is not a number or tensor, or holds NaN or an infinity.
+        """
+        try:
+            t = torch.as_tensor(value)
+        except (TypeError, ValueError, RuntimeError):
+            raise ValueError(f"constant {name!r} must be a number or tensor, got {value!r}") from None
+        if t.is_floating_point():
+            # from the value itself: a list of floats made float32 first would lose digits
+            t = _float64(value, f"constant {name!r}")
+            if not bool(torch.isfinite(t).all()):
+                raise ValueError(f"constant {name!r} must be finite, got {_show(t)}")
+        self._per_system.discard(name)
+        self.register_buffer(name, t)
+
+    def register_per_system(self, name: str, value: Tensor) -> None:
+        """Hold ``value`` ``[B, *shape]`` as one value per system of a batch of ``B`` (``B = 1``:
+        the same for all), e.g. a per-system coupling matrix ``[B, n, n]``; the circuit checks
+        ``B`` against the state's batch. Stored as float64 (a tensor that requires a gradient
+        keeps it).
+
+        Raises:
+            ValueError: ``value`` has fewer than two dimensions (a ``[B]`` value is
+                :func:`register_parameters`'s), or is not finite.
+        """
+        t = _float64(value, f"per-system value {name!r}")
+        if t.dim() < 2:
+            raise ValueError(
+                f"per-system value {name!r} has shape {tuple(t.shape)}: expected [B, *shape] with a shape"
+                " (for one number per system use register_parameters, which takes [B])"
+            )
+        if not bool(torch.isfinite(t).all()):
+            raise ValueError(f"per-system value {name!r} must be finite, got {_show(t)}")
+        self.register_buffer(name, t)
+        self._per_system.add(name)
+
     def parameter_batch_sizes(self) -> dict[str, int]:
-        """Batch sizes of the parameters given per batch element (buffers with a leading dim)."""
-        return {name: int(b.shape[0]) for name, b in self.named_buffers(recurse=False) if b.dim() >= 2}
+        """Batch sizes of the per-system parameters (:meth:`register_per_system`,
+        :func:`register_parameters`' ``[B]`` and ``[B, units]`` values)."""
+        per_system = getattr(self, "_per_system", set())
+        return {name: int(b.shape[0]) for name, b in self.named_buffers(recurse=False) if name in per_system}
 
     def extra_repr(self) -> str:
         s = ", ".join(p.name for p in self.state_ports)
@@ -200,6 +258,12 @@ def check_positive(**values: float | Tensor) -> None:
 
 
 def register_parameters(block: Block, units: int | None, **values: float | Tensor) -> None:
-    """Register each value as a buffer via :func:`as_parameter`."""
+    """Register each value as a buffer via :func:`as_parameter`: a ``[B]`` or ``[B, units]``
+    value is per system (:meth:`Block.register_per_system`), a float shared."""
     for name, v in values.items():
-        block.register_buffer(name, as_parameter(v, name, units), persistent=True)
+        t = as_parameter(v, name, units)
+        if t.dim() >= 2:
+            block.register_per_system(name, t)
+        else:
+            block._per_system.discard(name)
+            block.register_buffer(name, t, persistent=True)

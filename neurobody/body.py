@@ -143,7 +143,7 @@ class HeldBody(NativeBody):
         # the body's first observation, so that filters start at their input's initial value
         for k in shapes:
             if initial is not None:
-                self.register_buffer(f"initial_{k}", initial[k].to(torch.float64).clone())
+                self.register_per_system(f"initial_{k}", initial[k].to(torch.float64).clone())
 
     @classmethod
     def like(cls, body: ExternalBody) -> HeldBody:

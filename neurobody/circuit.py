@@ -20,6 +20,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.fx.traceback as fx_traceback
 from tensordict import TensorDict
 from torch import Tensor, nn
 
@@ -55,6 +56,30 @@ def parse_ref(ref: str | tuple[str, str] | PortRef) -> PortRef:
     if len(parts) != 2 or not all(parts):
         raise WiringError(f"{ref!r} is not of the form 'block.port'")
     return PortRef(*parts)
+
+
+class _Tagged:
+    """While a step is traced with node metadata kept (the fused path does), the operations a
+    block's method records carry ``meta["custom"]["block"]``, and an error raised in it gets the
+    note ``in block '<name>'``, so that what cannot be fused names its block; otherwise nothing."""
+
+    __slots__ = ("block", "inner")
+
+    def __init__(self, block: str) -> None:
+        self.block, self.inner = block, None
+
+    def __enter__(self) -> None:
+        if fx_traceback.has_preserved_node_meta():
+            self.inner = fx_traceback.annotate({"block": self.block})
+            self.inner.__enter__()
+
+    def __exit__(self, kind, error, tb) -> None:
+        if self.inner is None:
+            return
+        self.inner.__exit__(kind, error, tb)
+        self.inner = None
+        if isinstance(error, Exception) and not any("in block" in n for n in getattr(error, "__notes__", ())):
+            error.add_note(f"in block {self.block!r}")
 
 
 def batch_of(flat: Tensor) -> int:
@@ -287,6 +312,12 @@ class Circuit(nn.Module):
             if t.dim() > len(self._port(ref, "input").shape) and t.shape[0] not in (1, batch):
                 raise ValueError(f"constant for {ref} has batch size {t.shape[0]}, but the state has batch {batch}")
 
+    def requiring_grad(self) -> list[str]:
+        """The parameters and buffers (names as in ``named_parameters`` / ``named_buffers``) that
+        require a gradient: a circuit with any is stepped eagerly, where autograd follows it."""
+        tensors = list(self.named_buffers()) + list(self.named_parameters())
+        return [name for name, t in tensors if t.requires_grad]
+
     def per_system_buffers(self, batch: int) -> set[str]:
         """The buffers (names as in ``named_buffers``) that hold one value per system of a batch
         of ``batch``: blocks' per-batch parameters and constants given ``[B, *shape]``."""
@@ -404,10 +435,12 @@ class Circuit(nn.Module):
         outputs: dict[str, dict[str, Tensor]] = {b: {} for b in self.blocks}
         for b in self._with_state_outputs:
             if only is None or b in only:
-                outputs[b] = dict(self.blocks[b].state_output(views[b]))
+                with _Tagged(b):
+                    outputs[b] = dict(self.blocks[b].state_output(views[b]))
         for b in self._order:
             if only is None or b in only:
-                outputs[b].update(self.blocks[b].output(views[b], self.inputs_of(b, outputs, like)))
+                with _Tagged(b):
+                    outputs[b].update(self.blocks[b].output(views[b], self.inputs_of(b, outputs, like)))
         return outputs
 
     def derivative(self, yc: Tensor, yd: Tensor) -> Tensor:
@@ -415,9 +448,10 @@ class Circuit(nn.Module):
         views = self.unpack(yc, yd)
         outputs = self.evaluate(views, yc)
         batch = batch_of(yc)
-        per_block = {
-            b: self.blocks[b].derivative(views[b], self.inputs_of(b, outputs, yc)) for b in self._with_derivative
-        }
+        per_block = {}
+        for b in self._with_derivative:
+            with _Tagged(b):
+                per_block[b] = self.blocks[b].derivative(views[b], self.inputs_of(b, outputs, yc))
         if not self._cont:
             return torch.zeros_like(yc)
         return _join(
@@ -460,9 +494,10 @@ class Circuit(nn.Module):
         changed: dict[str, dict[str, Tensor]] = {}
         events: dict[str, Event] = {}
         for b in self._update_blocks:
-            new, ev = self.blocks[b].update(
-                before[b], after[b], self.inputs_of(b, out0, yc0), self.inputs_of(b, out1, yc1), t, dt
-            )
+            with _Tagged(b):
+                new, ev = self.blocks[b].update(
+                    before[b], after[b], self.inputs_of(b, out0, yc0), self.inputs_of(b, out1, yc1), t, dt
+                )
             if new:
                 changed[b] = new
             for name, e in ev.items():

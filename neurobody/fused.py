@@ -17,7 +17,11 @@ step and the state stays in local variables. The systems of a call may be split 
 included, as long as its step uses the aten operations in :data:`ELEMENTWISE` and the shape
 operations below (an unsupported one raises :class:`FusionError`, naming it); nothing in it knows
 the paper's circuit. Requirements that tracing imposes: blocks never mix systems (the trace is of
-one), and a step's Python control flow does not depend on tensor values.
+one), a step's Python control flow does not depend on tensor values, and what a block holds per
+system is declared (:meth:`~neurobody.block.Block.register_per_system`): every other tensor it
+holds (a buffer, an ``nn.Parameter``, a plain attribute) is shared by the systems. Integers
+shared by the systems (an index permutation) are compiled in, so that they can index. A tensor
+that requires a gradient is refused: autograd follows eager stepping only.
 
 Events are kept as :meth:`~neurobody.simulator.Simulator.advance_loop` keeps them: the first
 ``slots`` of each kind per system and chunk, with their step index, and the count.
@@ -50,6 +54,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.fx.traceback as fx_traceback
 from torch import Tensor
 from torch.fx.experimental.proxy_tensor import make_fx
 
@@ -157,6 +162,7 @@ ELEMENTWISE: dict = {
     aten.cosh.default: lambda a: f"std::cosh({a})",
     aten.atan.default: lambda a: f"std::atan({a})",
     aten.atan2.default: lambda a, b: f"std::atan2({a}, {b})",
+    aten.hypot.default: lambda a, b: f"std::hypot({a}, {b})",
     aten.asin.default: lambda a: f"std::asin({a})",
     aten.acos.default: lambda a: f"std::acos({a})",
     aten.erf.default: lambda a: f"std::erf({a})",
@@ -179,6 +185,7 @@ ELEMENTWISE: dict = {
     aten.remainder.Scalar: lambda a, b: f"nb_remainder({a}, {b})",
     aten.remainder.Tensor: lambda a, b: f"nb_remainder({a}, {b})",
     aten.fmod.Scalar: lambda a, b: f"std::fmod({a}, {b})",
+    aten.fmod.Tensor: lambda a, b: f"std::fmod({a}, {b})",
     aten.where.self: lambda c, a, b: f"({c} ? {a} : {b})",
     aten.gt.Scalar: lambda a, b: f"({a} > {b})",
     aten.gt.Tensor: lambda a, b: f"({a} > {b})",
@@ -201,8 +208,8 @@ ELEMENTWISE: dict = {
     aten.logical_not.default: lambda a: f"(!(bool)({a}))",
 }
 
-#: clamp takes optional bounds
-_CLAMP = aten.clamp.default
+#: clamp takes optional bounds (numbers or tensors)
+_CLAMP = (aten.clamp.default, aten.clamp.Tensor)
 
 _PREAMBLE = r"""
 #include <cmath>
@@ -319,7 +326,13 @@ class _Lowering:
             elif node.op == "call_function":
                 args = torch.fx.node.map_arg(node.args, lambda n: env[n])
                 kwargs = torch.fx.node.map_arg(node.kwargs, lambda n: env[n])
-                env[node] = self.call(node, args, kwargs)
+                try:
+                    env[node] = self.call(node, args, kwargs)
+                except FusionError as error:
+                    block = node.meta.get("custom", {}).get("block")
+                    if block is None:
+                        raise
+                    raise FusionError(f"block {block!r}: {error}") from None
             elif node.op == "output":
                 outputs = torch.fx.node.map_arg(node.args[0], lambda n: env[n])
         return list(outputs)
@@ -355,6 +368,17 @@ class _Lowering:
             out[q, i, j] = s
         return out.reshape(lead + out.shape[1:])
 
+    def _softplus(self, node, x: np.ndarray, beta=1, threshold=20) -> np.ndarray:
+        """torch's softplus: ``x`` where ``beta x > threshold``, else ``log1p(exp(beta x)) / beta``."""
+        dtype, em = node.meta["val"].dtype, self.em
+        out = np.empty(x.size, dtype=object)
+        for i, v in enumerate(x.reshape(-1)):
+            bx = em.elem(aten.mul.Tensor, (v, beta), dtype)
+            soft = em.elem(aten.log1p.default, (em.elem(aten.exp.default, (bx,), dtype),), dtype)
+            soft = em.elem(aten.div.Tensor, (soft, beta), dtype)
+            out[i] = em.elem(aten.where.self, (em.elem(aten.gt.Scalar, (bx, threshold), torch.bool), v, soft), dtype)
+        return out.reshape(x.shape)
+
     def call(self, node, args, kwargs):
         op = node.target
         em = self.em
@@ -364,7 +388,7 @@ class _Lowering:
             return args[0][args[1]]
         if op in ELEMENTWISE:
             return self._elementwise(op, node, args, kwargs)
-        if op is _CLAMP:
+        if op in _CLAMP:
             x, lo, hi = (list(args) + [None, None])[:3]
             lo, hi = kwargs.get("min", lo), kwargs.get("max", hi)
             if lo is not None:
@@ -372,6 +396,20 @@ class _Lowering:
             if hi is not None:
                 x = self._elementwise(aten.clamp_max.default, node, (x, hi), {})
             return x
+        if op is aten.softplus.default:
+            return self._softplus(node, _array(args[0]), *args[1:])
+        if op is aten.gather.default:
+            a, dim, index = _array(args[0]), args[1], _constant_index(args[2], node)
+            return np.take_along_axis(a, index, axis=dim % a.ndim)
+        if op is aten.cumsum.default:
+            a = _array(args[0])
+            dim = args[1] % a.ndim
+            out = np.moveaxis(a, dim, -1).copy()
+            for i in np.ndindex(*out.shape[:-1]):
+                for j in range(out.shape[-1]):
+                    x = self.convert(out[i + (j,)], val.dtype)
+                    out[i + (j,)] = x if j == 0 else em.elem(aten.add.Tensor, (out[i + (j - 1,)], x), val.dtype)
+            return np.moveaxis(out, -1, dim)
         if op in (aten._to_copy.default, aten.to.dtype, aten.to.dtype_layout):
             a = _array(args[0])
             return np.array([self.convert(x, val.dtype) for x in a.reshape(-1)] or [], dtype=object).reshape(a.shape)
@@ -640,20 +678,28 @@ class FusedStepper:
         if self.dtype not in (torch.float64, torch.float32):
             raise FusionError(f"the fused step supports float64 and float32 states, not {self.dtype}")
         batch = yc.shape[-1]
+        named = _named_tensors(circuit)
+        grad = [name for name, b in named if b.requires_grad]
+        if grad:
+            raise FusionError(
+                f"{', '.join(grad)} require(s) a gradient, and the fused step does not differentiate:"
+                " step eagerly (compile=False)"
+            )
         per_system = circuit.per_system_buffers(batch)
-        self.batched = [name in per_system for name, _ in _named_buffers(circuit)]
-        # where each buffer lives: read anew at each call (circuit.to(dtype) replaces them)
-        self.buffer_slots = []
-        for name, _ in _named_buffers(circuit):
-            owner, _, leaf = name.rpartition(".")
-            self.buffer_slots.append((circuit.get_submodule(owner) if owner else circuit, leaf))
-        self.buffer_specs = [(b.shape, b.dtype) for _, b in _named_buffers(circuit)]
+        self.batched = [name in per_system for name, _ in named]
+        # where each tensor lives: read anew at each call (circuit.to(dtype) replaces them)
+        self.buffer_slots = _tensor_slots(circuit)
+        self.buffer_specs = [(b.shape, b.dtype) for _, b in named]
+        #: the shared integer tensors, compiled in as constants
+        self.literals = {
+            k: b.clone() for k, (_, b) in enumerate(named) if not self.batched[k] and not b.dtype.is_floating_point
+        }
         self._results: list | None = None
         self.shapes = (tuple(yc.shape), tuple(yd.shape))
         self._buffers: list[Tensor] = []
         self._pointers: list[int] = []
         self.batch = batch
-        one = [b[:1] if batched else b for (_, b), batched in zip(_named_buffers(circuit), self.batched, strict=True)]
+        one = [b[:1] if batched else b for (_, b), batched in zip(named, self.batched, strict=True)]
         yc1, yd1 = yc[:, :1].clone(), yd[:, :1].clone()
         t = torch.zeros((), dtype=torch.float64)
 
@@ -674,12 +720,19 @@ class FusedStepper:
             with _buffers(circuit, buffers):
                 return (coupling.command(yc, yd),)
 
+        # a tensor a block holds as a plain attribute is read as a constant of the trace; the
+        # node metadata kept names the block of an operation that cannot be lowered
+        trace = {"tracing_mode": "fake", "_allow_non_fake_inputs": True}
         try:
-            g_step = make_fx(traced_step, tracing_mode="fake")(yc1, yd1, t, *one)
-            g_read = make_fx(traced_read, tracing_mode="fake")(yc1, yd1, *one)
-            g_command = make_fx(traced_command, tracing_mode="fake")(yc1, yd1, *one) if coupling else None
+            with fx_traceback.preserve_node_meta():
+                g_step = make_fx(traced_step, **trace)(yc1, yd1, t, *one)
+                g_read = make_fx(traced_read, **trace)(yc1, yd1, *one)
+                g_command = make_fx(traced_command, **trace)(yc1, yd1, *one) if coupling else None
         except Exception as error:  # a data-dependent branch, an op fake tensors cannot run
-            raise FusionError(f"the step could not be traced for fusion: {type(error).__name__}: {error}") from error
+            where = "".join(f" {note}" for note in getattr(error, "__notes__", ()) if note.startswith("in block"))
+            raise FusionError(
+                f"the step could not be traced for fusion{where}: {type(error).__name__}: {error}"
+            ) from error
         outs = _outputs(g_step)
         if tuple(outs[0].meta["val"].shape) != tuple(yc1.shape) or tuple(outs[1].meta["val"].shape) != tuple(yd1.shape):
             raise FusionError(
@@ -725,6 +778,11 @@ class FusedStepper:
             ctype = _CTYPES.get(buf.dtype)
             if ctype is None:
                 raise FusionError(f"a circuit buffer has dtype {buf.dtype}, which the fused step does not support")
+            if not batched and not buf.dtype.is_floating_point:
+                # integers shared by the systems (an index permutation) are known when compiling,
+                # so that they can index; :meth:`fits` sees when they change
+                inputs.append(_constant_array(buf))
+                continue
             prologue.append(f"const {ctype}* P{k} = (const {ctype}*)args[{2 + k}];")
             arr = np.empty(buf.numel(), dtype=object)
             for j in range(buf.numel()):
@@ -888,15 +946,21 @@ class FusedStepper:
         return observe, act, decl, ["failed[b] = failed_at;"]
 
     def fits(self, yc: Tensor, yd: Tensor) -> bool:
-        """Whether this compiled step runs the state ``(yc, yd)``: its dtype and batch size (which
-        decides the buffers held per system)."""
-        return yc.dtype == self.dtype and yc.shape[-1] == self.batch
+        """Whether this compiled step runs the state ``(yc, yd)`` with the circuit's tensors as
+        they are: the state's dtype and batch size (which decides the tensors held per system),
+        the tensors' shapes and dtypes, and the values of the integers compiled in."""
+        if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
+            return False
+        current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+        if [(b.shape, b.dtype) for b in current] != self.buffer_specs:
+            return False
+        return all(torch.equal(current[k], v) for k, v in self.literals.items())
 
     def refresh(self) -> None:
         """Read the buffers' addresses again (the simulator does at the start of every run:
         ``circuit.to(dtype)`` may have replaced them; values changed in place need nothing)."""
-        current = [module._buffers[leaf] for module, leaf in self.buffer_slots]
-        for buf, (shape, dtype), (_, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
+        current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+        for buf, (shape, dtype), (_, _, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
             if buf.shape != shape or buf.dtype != dtype or not buf.is_contiguous():
                 raise FusionError(
                     f"buffer {leaf} is now {tuple(buf.shape)} {buf.dtype}, fused as {tuple(shape)} {dtype}"
@@ -984,27 +1048,36 @@ class FusedStepper:
 
 
 class _buffers:
-    """Temporarily replace a module's buffers (in ``named_buffers`` order) by other tensors."""
+    """Temporarily replace a module's tensors (in :func:`_named_tensors` order) by others."""
 
     def __init__(self, module: torch.nn.Module, values: Sequence[Tensor]) -> None:
         self.module, self.values = module, values
 
     def __enter__(self):
         self.saved = []
-        for (name, old), new in zip(_named_buffers(self.module), self.values, strict=True):
-            owner, _, leaf = name.rpartition(".")
-            m = self.module.get_submodule(owner) if owner else self.module
-            self.saved.append((m, leaf, old))
-            m._buffers[leaf] = new
+        for (owner, table, leaf), new in zip(_tensor_slots(self.module), self.values, strict=True):
+            self.saved.append((owner, table, leaf, getattr(owner, table)[leaf]))
+            getattr(owner, table)[leaf] = new
 
     def __exit__(self, *exc):
-        for m, leaf, old in self.saved:
-            m._buffers[leaf] = old
+        for owner, table, leaf, old in self.saved:
+            getattr(owner, table)[leaf] = old
 
 
-def _named_buffers(module: torch.nn.Module) -> list[tuple[str, Tensor]]:
-    # a tensor registered twice is replaced under both names
-    return list(module.named_buffers(remove_duplicate=False))
+def _named_tensors(module: torch.nn.Module) -> list[tuple[str, Tensor]]:
+    """The tensors a step reads from the module: its buffers, then its parameters (a tensor
+    registered twice is replaced under both names)."""
+    return list(module.named_buffers(remove_duplicate=False)) + list(module.named_parameters(remove_duplicate=False))
+
+
+def _tensor_slots(module: torch.nn.Module) -> list[tuple[torch.nn.Module, str, str]]:
+    """Where each of :func:`_named_tensors` lives: its owner, its table, its name there."""
+    slots = []
+    for table, named in (("_buffers", module.named_buffers), ("_parameters", module.named_parameters)):
+        for name, _ in named(remove_duplicate=False):
+            owner, _, leaf = name.rpartition(".")
+            slots.append((module.get_submodule(owner) if owner else module, table, leaf))
+    return slots
 
 
 def _outputs(gm: torch.fx.GraphModule) -> list:

@@ -489,8 +489,10 @@ class Recorder:
         self.samples += m
 
     def events(self, name: str, batch: Tensor, time: Tensor, values: Tensor) -> None:
-        """Append event rows (kept in memory until the next :meth:`flush` when on disk)."""
-        rows = torch.cat([batch[:, None].double(), time[:, None].double(), values.double()], dim=1).cpu().numpy()
+        """Append event rows (kept in memory until the next :meth:`flush` when on disk); the log
+        is data, so a run under autograd logs its events' values without their gradients."""
+        rows = torch.cat([batch[:, None].double(), time[:, None].double(), values.double()], dim=1)
+        rows = rows.detach().cpu().numpy()
         self._event_rows.setdefault(name, []).append(rows)
 
     def flush(

@@ -255,7 +255,10 @@ class Simulator:
                     torch.where(put, e.time[None, :], time),
                     torch.where(put[..., None], e.values[None], values),
                 ]
-            return (i + 1, *(x.contiguous().reshape(-1) for x in (yc, yd, *out)))
+            flat = (x.contiguous().reshape(-1) for x in (yc, yd, *out))
+            # while_loop refuses a carried value returned as it came (a circuit without discrete
+            # state returns yd unchanged): a copy, which inductor elides
+            return (i + 1, *(x.clone() for x in flat)) if torch.compiler.is_compiling() else (i + 1, *flat)
 
         i0 = torch.zeros((), dtype=torch.int64, device=yc.device)
         carried = (i0, *(x.contiguous().reshape(-1) for x in (yc, yd, *buffers)))
@@ -271,7 +274,36 @@ class Simulator:
         finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
         return yc, yd, events_out, samples, finite
 
+    def _fall_back(self, reason: str, to: bool | str) -> None:
+        """Step on a slower path from now on, with one warning naming ``reason``: ``to`` is
+        ``"cpp_wrapper"`` (inductor's compiled loop) or ``False`` (eager stepping, which always
+        works)."""
+        path = "with loop=True, compile='cpp_wrapper'" if to else "eagerly (compile=False)"
+        warnings.warn(f"{reason}; stepping {path} instead", stacklevel=4)
+        self.compile, self._compiled = to, None
+        self._coupled_steps = 0
+        if self._samples_per_call > 1:
+            self.chunk = largest_divisor_at_most(self.every, self._requested_chunk)
+            self._samples_per_call = 1
+
+    def _call(self, advance, *args):
+        """``advance(*args)``; where torch.compile fails in it (it compiles at the first call, and
+        may fail from deep inside torch), the same call stepped eagerly, and eager from then on."""
+        try:
+            return advance(*args)
+        except Exception as error:
+            if advance is not self._compiled or isinstance(advance, FusedStepper):
+                raise
+            lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+            self._fall_back(
+                f"torch.compile failed on this circuit ({type(error).__name__}: {' '.join(lines[:3])})", False
+            )
+            return (self.advance_loop if self.loop else self.advance)(*args)
+
     def _advance_fn(self, n: int, yc: Tensor, yd: Tensor):
+        if self.compile and self.circuit.requiring_grad():
+            names = ", ".join(self.circuit.requiring_grad())
+            self._fall_back(f"{names} require(s) a gradient, which only eager stepping gives", False)
         if self.compile == "fused" and not (self._compiled is not None and self._compiled.fits(yc, yd)):
             try:
                 self._compiled = FusedStepper(
@@ -288,10 +320,7 @@ class Simulator:
                     threads=self.threads,
                 )
             except FusionError as error:
-                warnings.warn(f"{error}; stepping with loop=True, compile='cpp_wrapper' instead", stacklevel=3)
-                self.compile, self._compiled = "cpp_wrapper", None
-                self.chunk = largest_divisor_at_most(self.every, self._requested_chunk)
-                self._samples_per_call = 1
+                self._fall_back(str(error), "cpp_wrapper")
         if self.loop:
             if not self.compile:
                 return self.advance_loop
@@ -404,7 +433,7 @@ class Simulator:
             yc_new, yd_new, events, samples, finite = (
                 advance(yc, yd, torch.tensor(t0, dtype=torch.float64), steps, skip, None, done)
                 if fused
-                else advance(yc, yd, t, steps)
+                else self._call(advance, yc, yd, t, steps)
             )
             if fused and self.body is not None:
                 *samples, command = samples
@@ -419,7 +448,7 @@ class Simulator:
             # more events than slots in this chunk: step it again unrolled, so that none is lost
         unrolled = self.advance if self.loop else self._advance_fn(n, yc, yd)
         if self._samples_per_call == 1:
-            yc_new, yd_new, events, finite = unrolled(yc, yd, t, n)
+            yc_new, yd_new, events, finite = self._call(unrolled, yc, yd, t, n)
             return yc_new, yd_new, self._unrolled_rows(events), None, finite
         # a chunk of several samples: in pieces that end where samples are due, each one read
         rows, reads, moved, finite = [], [], 0, torch.tensor(True)
@@ -563,6 +592,12 @@ class Simulator:
                 f"{'.'.join((k,) if isinstance(k, str) else k)}: {v.dtype} on {v.device}" for k, v in leaves.items()
             )
             raise ValueError(f"the state must be of one floating dtype on one device, got {listing}")
+        if self.body is not None and self.circuit.requiring_grad():
+            raise ValueError(
+                f"{', '.join(self.circuit.requiring_grad())} require(s) a gradient, but the body"
+                f" {type(self.body).__name__} advances outside torch (MuJoCo is not differentiable), so no"
+                " gradient flows through it: differentiate a circuit with a native body (e.g. the mass-spring)"
+            )
         yc, yd = self.circuit.pack(state)
         self.circuit.to(dtype=yc.dtype, device=yc.device)
         self.circuit.check_batch(batch_of(yc))
@@ -688,12 +723,16 @@ class Simulator:
         """The events the circuit emits and their widths, from one probe step."""
         _, _, events = self.step(yc, yd, torch.tensor(t0, dtype=torch.float64))
         self._event_specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
-        if self.compile == "fused":
-            # fuse now, before the run's description is written: a step that cannot be fused
-            # runs, and is recorded, as compile="cpp_wrapper"
-            fused = self._advance_fn(self.chunk, yc, yd)
-            if isinstance(fused, FusedStepper):
-                fused.refresh()  # the run's circuit.to() may have replaced buffers
+        if self.compile:
+            # compile now, before the run's description is written, so that it names the path
+            # that runs: a step that cannot be fused runs as compile="cpp_wrapper", one that
+            # torch.compile fails on eagerly (a probe chunk, whose result is dropped)
+            advance = self._advance_fn(self.chunk, yc, yd)
+            if isinstance(advance, FusedStepper):
+                advance.refresh()  # the run's circuit.to() may have replaced buffers
+            elif advance is self._compiled:
+                t = torch.tensor(t0, dtype=torch.float64)
+                self._call(advance, yc, yd, t, torch.tensor(self.chunk) if self.loop else self.chunk)
         return {name: spec[0] for name, spec in self._event_specs.items()}
 
     def _fail(

@@ -1,7 +1,7 @@
 """The fused stepper (``Simulator(compile="fused")``, the recipes' default): the paper's circuit and
 a tutorial's user-defined circuit equal eager stepping, events are neither lost nor duplicated
-across chunks, and a step it cannot lower is refused with the operation named. Each circuit
-compiles once (a few seconds: the generated C++ of one step)."""
+across chunks. Each circuit compiles once (a few seconds: the generated C++ of one step); the
+operations beyond the paper's are in ``tests/test_generality.py``."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from neurobody import Block, Circuit, Event, Port
 from neurobody.architectures import PaperConfig, paper_circuit, paper_wires
 from neurobody.block import register_parameters
 from neurobody.experiments.massspring import massspring_circuit
-from neurobody.fused import FusedStepper, FusionError, compiler
+from neurobody.fused import compiler
 from neurobody.simulator import Simulator
 from tests.helpers import Oscillator
 from tests.test_docs import python_blocks
@@ -216,22 +216,3 @@ def test_fused_float32_state():
     ]
     assert runs[1].records["osc", "q"].dtype == torch.float32
     torch.testing.assert_close(runs[1].records["osc", "q"], runs[0].records["osc", "q"], rtol=0, atol=1e-5)
-
-
-class Cumulative(Block):
-    """A block using an operation the fusion does not lower (a cumulative sum)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.state_ports = (Port("x", (3,)),)
-
-    def derivative(self, state, inputs):
-        return {"x": torch.cumsum(state["x"], dim=1)}
-
-
-def test_an_unsupported_operation_is_named():
-    circuit = Circuit({"c": Cumulative()})
-    sim = Simulator(circuit, 0.01, progress=False)
-    yc, yd = circuit.pack(circuit.initial_state(2))
-    with pytest.raises(FusionError, match="cumsum"):
-        FusedStepper(sim.step, lambda yc, yd: (), circuit, yc, yd, [], 4, 0.01)

@@ -28,7 +28,10 @@ class HeldInput(Block):
             initial = torch.as_tensor(initial, dtype=torch.float64)
             if initial.shape[-len(shape) :] != tuple(shape):
                 raise ValueError(f"HeldInput initial value has shape {tuple(initial.shape)}, expected [B, *{shape}]")
-            self.register_buffer("initial", initial.clone())
+            if initial.dim() > len(shape):
+                self.register_per_system("initial", initial.clone())
+            else:
+                self.register_constant("initial", initial.clone())
 
     def initial_state(self, batch: int, dtype: torch.dtype, device: torch.device) -> dict[str, Tensor]:
         if not hasattr(self, "initial"):

@@ -87,8 +87,8 @@ class LandscapePerformance(Block):
             raise ValueError(f"centers and heights must be finite, got {c.tolist()} and {h.tolist()}")
         check_positive(variance=variance, tau_e=tau_e)
         k, d = c.shape[1:]
-        self.register_buffer("centers", c)
-        self.register_buffer("heights", h)
+        self.register_per_system("centers", c)
+        self.register_per_system("heights", h)
         register_parameters(self, k, variance=variance)
         register_parameters(self, None, tau_e=tau_e)
         self.state_ports = (Port("E", (1,)),)

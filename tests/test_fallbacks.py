@@ -1,0 +1,107 @@
+"""Every fallback of the stepping works or says why: a step that cannot be fused runs on
+inductor's compiled loop, one that torch.compile fails on runs eagerly, each with one warning
+naming the reason, and the run's records are those of eager stepping. Each failure is forced."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import warnings
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+from bodies.massspring import MassSpring  # noqa: E402
+from neurobody import Circuit  # noqa: E402
+from neurobody.body import HeldBody  # noqa: E402
+from neurobody.fused import FusionError  # noqa: E402
+from neurobody.simulator import Simulator  # noqa: E402
+from tests.test_fast_path import _assert_close  # noqa: E402
+from tests.test_fused_cosim import arm  # noqa: E402
+from tests.test_generality import Matsuoka  # noqa: E402
+
+RECORD = ["matsuoka.y", "body.pos"]
+
+
+def _circuit() -> Circuit:
+    """A Matsuoka pair on the mass-spring: a constant coupling matrix, no discrete state."""
+    return Circuit(
+        {"matsuoka": Matsuoka(2), "body": MassSpring(2)},
+        ["matsuoka.y -> body.command", "body.length -> matsuoka.feedback"],
+    )
+
+
+def _run(circuit: Circuit, compile, duration: float = 2.0, **kw):
+    sim = Simulator(circuit, 0.01, record=RECORD, every=10, chunk=20, compile=compile, **kw)
+    return sim.run(circuit.initial_state(2), duration, progress=False)
+
+
+@pytest.fixture
+def no_fusion(monkeypatch):
+    """Every fused step refused, as an operation the fusion cannot lower would."""
+
+    def refuse(self, *args, **kwargs):
+        raise FusionError("the fused step does not support the operation aten.forced.default")
+
+    monkeypatch.setattr("neurobody.simulator.FusedStepper.__init__", refuse)
+
+
+@pytest.fixture
+def no_inductor(monkeypatch):
+    """torch.compile's functions failing at their first call, from torch's internals."""
+
+    def compile(fn, **kwargs):
+        def failing(*args):
+            raise torch._dynamo.exc.UncapturedHigherOrderOpError("forced: aliasing during higher order op tracing")
+
+        return failing
+
+    monkeypatch.setattr(torch, "compile", compile)
+
+
+def test_unfusable_and_uncompilable_falls_back_to_eager(no_fusion, no_inductor):
+    circuit = _circuit()
+    with pytest.warns(UserWarning) as caught:
+        run = _run(circuit, "fused")
+    messages = [str(w.message) for w in caught if "stepping" in str(w.message)]
+    assert len(messages) == 2, messages
+    assert "aten.forced.default; stepping with loop=True, compile='cpp_wrapper' instead" in messages[0]
+    assert "torch.compile failed" in messages[1] and "stepping eagerly (compile=False) instead" in messages[1]
+    assert run.meta["compile"] == "False"  # the run says what ran
+    _assert_close(_run(circuit, False, loop=True), run, atol=0)
+
+
+@pytest.mark.parametrize("loop", [False, True])
+def test_a_failing_torch_compile_steps_eagerly(no_inductor, loop):
+    circuit = _circuit()
+    with pytest.warns(UserWarning, match="torch.compile failed on this circuit"):
+        run = _run(circuit, True, loop=loop)
+    _assert_close(_run(circuit, False, loop=loop), run, atol=0)
+
+
+def test_the_co_simulation_falls_back_down_to_eager(no_fusion, no_inductor):
+    runs = []
+    for compile in ("fused", False):
+        body = arm(batch=2)
+        circuit = Circuit(
+            {"matsuoka": Matsuoka(4), "body": HeldBody.like(body)},
+            ["matsuoka.y -> body.command", "body.length -> matsuoka.feedback"],
+        )
+        sim = Simulator(circuit, 0.01, record=["matsuoka.y"], every=10, control_steps=2, body=body, compile=compile)
+        with pytest.warns(UserWarning) if compile else contextlib.nullcontext():
+            runs.append(sim.run(circuit.initial_state(2), 1.0, progress=False))
+        body.close()
+    _assert_close(runs[1], runs[0], atol=0)
+
+
+def test_a_circuit_without_discrete_state_compiles_in_a_loop():
+    """The compiled loop once refused a circuit whose discrete state is empty (returned as it
+    came, an alias that torch.while_loop rejects)."""
+    circuit = _circuit()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*stepping")
+        run = _run(circuit, "cpp_wrapper", loop=True)
+    assert run.meta["compile"] == "cpp_wrapper"
+    _assert_close(_run(circuit, False, loop=True), run, atol=1e-12)
