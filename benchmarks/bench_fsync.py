@@ -5,8 +5,10 @@ The run is the explore recipe's recording of the paper's circuit (16 systems, ha
 fused stepping, a sample every 100 steps) streamed to a folder on the disk the runs use. A
 checkpoint is saved every ``--checkpoint-seconds`` of wall time (default 1 s: sixty times as often
 as a recipe's 60 s, so the figure bounds the cost from above). Printed: each mode's best wall time
-over ``--repeats`` runs, their ratio (fsync / no fsync), the checkpoints made and the mean time one
-takes in each mode.
+over ``--repeats`` runs, their ratio (fsync / no fsync), the checkpoints made, the mean time one
+takes in each mode, and from their difference the sync's share of a run that saves a checkpoint
+every 60 s (the default; the walls' ratio is within a busy machine's noise, the checkpoints' own
+time is not).
 
     python -m benchmarks.bench_fsync                        # 2e4 simulated s, about a minute
     python -m benchmarks.bench_fsync --seconds 1e5 --checkpoint-seconds 60
@@ -95,13 +97,19 @@ def main(argv: list[str] | None = None) -> dict:
             k: 1e3 * sum(best[v][1]) / len(best[v][1]) for k, v in (("fsync", True), ("no_fsync", False))
         },
     }
+    # the walls' ratio is within the machine's noise on a busy machine; the checkpoints' own time
+    # is not, and the sync's share of a recipe's minute between checkpoints follows from it
+    extra_ms = results["ms_per_checkpoint"]["fsync"] - results["ms_per_checkpoint"]["no_fsync"]
+    results["sync_ms_per_checkpoint"] = extra_ms
+    results["share_at_60_s"] = extra_ms / 60e3
     print(
         f"fsync: {args.seconds:.3g} simulated s x {args.batch} systems,"
         f" a checkpoint every {args.checkpoint_seconds:g} s:"
         f" {results['wall_s']['fsync']:.2f} s with fsync, {results['wall_s']['no_fsync']:.2f} s without,"
         f" ratio {results['ratio']:.3f}; {results['checkpoints']['fsync']} checkpoints,"
         f" {results['ms_per_checkpoint']['fsync']:.1f} ms each with fsync,"
-        f" {results['ms_per_checkpoint']['no_fsync']:.1f} ms without"
+        f" {results['ms_per_checkpoint']['no_fsync']:.1f} ms without: the sync costs {extra_ms:.1f} ms a checkpoint,"
+        f" {100 * results['share_at_60_s']:.3f}% of a run checkpointed every 60 s (the default)"
     )
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))

@@ -9,6 +9,7 @@ gait (limb phases) per system: see :mod:`neurobody.experiments.damage`.
 
     python recipes/quadruped_damage.py --out runs/qd_small --seeds 4 --duration 300 --damage-time 120 --baseline 60
     python recipes/quadruped_damage.py --out runs/quad_damage --seeds 16 --duration 1500 --damage-time 600
+    python recipes/quadruped_damage.py --resume runs/quad_damage   # a killed study goes on where it stopped
 
 Outputs: damage_time_courses.png (E and mu across the damage), damage_limb_phases.png (the
 limb phases before and after), before_after_damage.mp4, summary.json, exploration/records.

@@ -12,6 +12,7 @@ systems for ``--exploration-duration`` s, default the CMA-ES budget).
 
     python recipes/quadruped_evolve.py --out runs/quad_evolve --budget 1000      # both searches
     python recipes/quadruped_evolve.py --out runs/quad_evolve2 --exploration runs/quad_full
+    python recipes/quadruped_evolve.py --resume runs/quad_evolve   # a killed study goes on where it stopped
 
 Outputs: evolution.png (best-so-far E against simulated time; the gaits found), summary.json
 (:class:`neurobody.experiments.evolution.EvolutionStudy`), and OUT/exploration when run here.

@@ -11,6 +11,7 @@ bending angle (section 4.5.1), still reports the limp fin's motion
 
     python recipes/swimmer_damage.py --out runs/sd_small --seeds 4 --duration 300 --damage-time 120 --baseline 60
     python recipes/swimmer_damage.py --out runs/swim_damage --seeds 16 --duration 1500 --damage-time 600
+    python recipes/swimmer_damage.py --resume runs/swim_damage   # a killed study goes on where it stopped
 
 Outputs: damage_time_courses.png (E and mu across the damage), damage_limb_phases.png (the arm
 phases before and after), before_after_damage.mp4, summary.json, exploration/records.

@@ -19,6 +19,7 @@ scores E = 1 (about 0.037 m/s at tau = 0.2).
     python recipes/swimmer_explore.py --out runs/swim_full --seeds 32 --duration 2000
     python recipes/swimmer_explore.py --out runs/swim_f1 --seeds 32 --duration 2000 --stroke-filter 1
     python recipes/swimmer_explore.py --analyse runs/swim_full   # its statistics again (statistics.json)
+    python recipes/swimmer_explore.py --resume runs/swim_full    # a killed study goes on where it stopped
 
 Outputs: see :mod:`neurobody.experiments.robots` (time courses, Figures 11, 12, 13 and 15, an MP4, summary.json
 with the statistics over seeds; docs/robots_at_scale.md).

@@ -4,6 +4,7 @@
     python -m tests.run_in_subprocess crash OUT --steps N     # a long run, for a kill from outside
     python -m tests.run_in_subprocess paper OUT --seed S      # a seeded run of the paper's circuit; prints its digest
     python -m tests.run_in_subprocess robot OUT --robot swimmer --kill-at K   # a fused co-simulation, killed
+    python -m tests.run_in_subprocess explore OUT --kill-at K   # the swimmer recipe's segmented exploration
 
 The writes counted by ``--kill-at`` are every call of the recorder's file-writing steps (a
 sample, an events or state-row write, the meta's atomic replace); at the
@@ -107,9 +108,10 @@ def count_writes(kill_at: int | None = None, patch=setattr) -> list[int]:
 ROBOT_BATCH, ROBOT_SECONDS, ROBOT_CONTROL = 2, 3.0, 2
 
 
-def robot_simulator(robot: str, checkpoint_seconds: float = 0.0) -> Simulator:
-    """A fused co-simulation of ``robot`` ("swimmer" or "quadruped"): ROBOT_BATCH copies, one basic
-    and one learning, from seeded phases, a checkpoint after every fused call by default."""
+def robot_simulator(robot: str, fused: bool = True, checkpoint_seconds: float = 0.0) -> Simulator:
+    """A co-simulation of ``robot`` ("swimmer" or "quadruped"), fused (the physics inside the C++
+    loop) or eager: ROBOT_BATCH copies, one basic and one learning, from seeded phases, a
+    checkpoint after every call of the stepper by default."""
     from neurobody.architectures import paper_circuit
     from neurobody.body import HeldBody
     from neurobody.experiments.robots import EXPLORATION_KEYS, QUADRUPED, SWIMMER, robot_config
@@ -128,15 +130,25 @@ def robot_simulator(robot: str, checkpoint_seconds: float = 0.0) -> Simulator:
         every=10,
         control_steps=ROBOT_CONTROL,
         body=body,
-        compile="fused",
+        compile="fused" if fused else False,
         checkpoint_seconds=checkpoint_seconds,
         progress=False,
     )
 
 
-def robot_run(robot: str, out: Path, seconds: float = ROBOT_SECONDS) -> Run:
-    sim = robot_simulator(robot)
+def robot_run(robot: str, out: Path, fused: bool = True, seconds: float = ROBOT_SECONDS) -> Run:
+    sim = robot_simulator(robot, fused)
     return sim.run(sim.circuit.initial_state(ROBOT_BATCH), seconds, out_dir=out)
+
+
+def recipe_exploration(folder: Path | None):
+    """The swimmer recipe's exploration (``_explore``: 2 systems, 3 s in segments of 1 s),
+    streamed to segment run folders in ``folder`` (``None``: in memory)."""
+    from neurobody.experiments.robots import SWIMMER, RobotSettings, _explore, robot_config
+
+    settings = RobotSettings(seeds=2, duration=3.0, checkpoint=1.0, speed_scale=20.0, video=False)
+    config = robot_config(SWIMMER.tau, speed_scale=20.0, learning=torch.tensor([0.0, 1.0], dtype=torch.float64))
+    return _explore(SWIMMER, settings, config, folder)
 
 
 def digest(run: Run) -> str:
@@ -168,12 +180,13 @@ def paper_run(out: Path, seed: int, steps: int = 200) -> Run:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("what", choices=["crash", "paper", "robot"])
+    p.add_argument("what", choices=["crash", "paper", "robot", "explore"])
     p.add_argument("out", type=Path)
     p.add_argument("--kill-at", type=int)
     p.add_argument("--steps", type=int, default=STEPS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--robot", choices=["swimmer", "quadruped"], default="swimmer")
+    p.add_argument("--eager", action="store_true", help="the robot run stepped eagerly (not fused)")
     args = p.parse_args()
     torch.set_num_threads(1)
     if args.what == "crash":
@@ -183,7 +196,11 @@ def main() -> None:
     elif args.what == "robot":
         if args.kill_at is not None:
             count_writes(args.kill_at)
-        robot_run(args.robot, args.out)
+        robot_run(args.robot, args.out, fused=not args.eager)
+    elif args.what == "explore":
+        if args.kill_at is not None:
+            count_writes(args.kill_at)
+        recipe_exploration(args.out)
     else:
         print(digest(paper_run(args.out, args.seed)))
 

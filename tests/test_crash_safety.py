@@ -178,25 +178,48 @@ def test_a_cut_records_file_is_named(whole, tmp_path):
         Run.load(folder)
 
 
-@pytest.mark.parametrize("robot", ["swimmer"])
-def test_a_fused_robot_run_killed_at_random_resumes_bit_for_bit(robot, tmp_path):
-    """The co-simulated swimmer (MuJoCo in the fused loop, ROBOT_BATCH copies): killed with
-    SIGKILL at random writes, its folder resumes, the body put back from the checkpoint's
-    MuJoCo state, to the records, events, neural state and MuJoCo state of the run never
-    interrupted."""
+@pytest.mark.parametrize("robot, fused", [("swimmer", True), ("quadruped", False)])
+def test_a_robot_run_killed_at_random_resumes_bit_for_bit(robot, fused, tmp_path):
+    """A co-simulated robot (ROBOT_BATCH copies; the swimmer with MuJoCo inside the fused loop,
+    the quadruped stepped eagerly, the body advanced between chunks): killed with SIGKILL at
+    random writes, its folder resumes, the body put back from the checkpoint's MuJoCo state, to
+    the records, events, neural state and MuJoCo state of the run never interrupted."""
     with pytest.MonkeyPatch.context() as m:
         calls = child.count_writes(patch=m.setattr)
-        whole = child.robot_run(robot, tmp_path / "whole")
+        whole = child.robot_run(robot, tmp_path / "whole", fused)
     draws = sorted(random.Random(SEED).sample(range(3, calls[0] + 1), 2))
-    procs = {k: _start("robot", str(tmp_path / f"kill{k}"), "--robot", robot, "--kill-at", str(k)) for k in draws}
+    flags = ["--robot", robot] + ([] if fused else ["--eager"])
+    procs = {k: _start("robot", str(tmp_path / f"kill{k}"), *flags, "--kill-at", str(k)) for k in draws}
     for k, proc in procs.items():
         _, err = proc.communicate(timeout=300)
         assert proc.returncode == -signal.SIGKILL, f"kill at write {k} of {calls[0]}: rc {proc.returncode}\n{err}"
     for k in draws:
         saved = Run.load(tmp_path / f"kill{k}")
         assert not saved.complete and saved.body_state is not None, k
-        sim = child.robot_simulator(robot)
+        sim = child.robot_simulator(robot, fused)
         resumed = sim.resume(tmp_path / f"kill{k}")
         _assert_same(resumed, whole)
         assert torch.equal(resumed.body_state, whole.body_state), k
         np.testing.assert_array_equal(sim.body.get_state(), whole.body_state.numpy())
+
+
+def test_a_killed_robot_exploration_goes_on_where_it_stopped(tmp_path):
+    """The robot recipes' exploration (in segments, each its own run folder, as ``--resume RUN``
+    finds them): killed with SIGKILL at a random write and called again on its folder, it gives
+    the records and the replay checkpoints (neural and MuJoCo state) of the exploration never
+    interrupted."""
+    _, records, checkpoints = child.recipe_exploration(None)
+    with pytest.MonkeyPatch.context() as m:
+        calls = child.count_writes(patch=m.setattr)
+        child.recipe_exploration(tmp_path / "counted")
+    k = random.Random(SEED).randrange(3, calls[0] + 1)
+    proc = _start("explore", str(tmp_path / "killed"), "--kill-at", str(k))
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == -signal.SIGKILL, f"kill at write {k} of {calls[0]}: rc {proc.returncode}\n{err}"
+    _, again, resumed = child.recipe_exploration(tmp_path / "killed")
+    assert sorted(records.keys(True, True), key=str) == sorted(again.keys(True, True), key=str)
+    for key in records.keys(True, True):
+        assert torch.equal(records[key], again[key]), key
+    assert [c.step for c in resumed] == [c.step for c in checkpoints]
+    for a, b in zip(checkpoints, resumed, strict=True):
+        assert (a.state == b.state).all() and np.array_equal(a.physics, b.physics), a.step

@@ -3,6 +3,7 @@ disk. ``test_the_catalogue_names_existing_tests`` checks that every test the cat
 
 from __future__ import annotations
 
+import argparse
 import errno
 import json
 import math
@@ -459,6 +460,27 @@ def test_format_1_run_loads_when_allowed(whole, tmp_path):
     with pytest.raises(RunMismatchError, match=r"format: saved None, now 3; neurobody: saved None"):
         Run.load(folder)
     _assert_same(Run.load(folder, allow_mismatch=True), whole)
+
+
+def test_a_study_resumes_with_the_options_it_was_started_with(tmp_path):
+    """``--resume RUN`` (the robot recipes') takes the options saved in RUN, and no others."""
+    from neurobody.experiments.runs import new_study, parse_resumable
+
+    def parser() -> argparse.ArgumentParser:
+        p = argparse.ArgumentParser()
+        p.add_argument("--out", type=Path)
+        p.add_argument("--seeds", type=int, default=8)
+        return p
+
+    args, resume = parse_resumable(parser(), ["--out", str(tmp_path / "study"), "--seeds", "4"])
+    new_study(args.out, args, resume)
+    args, resume = parse_resumable(parser(), ["--resume", str(tmp_path / "study")])
+    assert resume and args.out == tmp_path / "study" and args.seeds == 4
+    new_study(args.out, args, resume)  # its own folder: not refused
+    with pytest.raises(SystemExit):
+        parse_resumable(parser(), ["--resume", str(tmp_path / "study"), "--seeds", "2"])
+    with pytest.raises(SystemExit):
+        parse_resumable(parser(), ["--resume", str(tmp_path)])  # no arguments.json there
 
 
 # -- damaged and foreign folders --------------------------------------------------------------------

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +100,30 @@ def test_cma_es_finds_the_toy_bodys_best_phase_pattern():
         # the random start is worse than what was found
         assert search.e[r, 0] < search.best[r]["E"]
     assert search.verified_e[0] == pytest.approx(float(optimum), rel=0.05)
+
+
+def test_a_search_killed_after_a_generation_goes_on_from_its_log(tmp_path, monkeypatch):
+    """The generations in the log are not evaluated again (their candidates asked anew, told the
+    saved E): the search that goes on from a log cut after generation 2 is the uninterrupted one."""
+    settings = EvolutionSettings(seeds=1, budget=10, episode_periods=2, population=4, tau=TAU, stepping="eager")
+    log = tmp_path / "generations.npz"
+    whole = evolve(TOY, settings, 1.0, progress=False, log=log)
+    assert whole.generations == 3
+    np.savez(log, **{k: v[:2] for k, v in np.load(log).items()})  # as a kill after generation 2 leaves it
+    calls, real = [0], EpisodeEvaluator.__call__
+
+    def counted(self, *args):
+        calls[0] += 1
+        return real(self, *args)
+
+    monkeypatch.setattr(EpisodeEvaluator, "__call__", counted)
+    again = evolve(TOY, settings, 1.0, progress=False, log=log)
+    assert calls[0] == 2  # generation 3, then the re-measure of each run's best
+    for name in ("e", "limbs", "vectors"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(whole, name))
+    assert again.best == whole.best and again.verified_e == whole.verified_e
+    with pytest.raises(ValueError, match="holds generations of another search"):
+        evolve(TOY, replace(settings, seed=5), 1.0, progress=False, log=log)
 
 
 @pytest.mark.parametrize("mode", ["open_loop", "closed_loop"])

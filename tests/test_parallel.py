@@ -1,13 +1,23 @@
 """Batches as Ray tasks (neurobody.experiments.parallel): a tiny sweep on a local Ray gives what the
 same sweep gives in one process, a resumed one reuses the complete runs whichever ran them, and a
-calibration's candidates split into tasks get the terms of one batch."""
+calibration's candidates split into tasks get the terms of one batch; the local Ray listens on the
+loopback interface only."""
 
 from __future__ import annotations
+
+import ipaddress
 
 import pytest
 import torch
 
-from neurobody.experiments.parallel import Workers, map_batches, ray_available, split_evaluate
+from neurobody.experiments.parallel import (
+    Workers,
+    loopback_address,
+    map_batches,
+    ray_available,
+    ray_session,
+    split_evaluate,
+)
 from neurobody.experiments.runs import Stepping
 from neurobody.experiments.sweep import SweepSettings, sweep
 
@@ -37,6 +47,31 @@ def _terms(values: torch.Tensor) -> dict[str, torch.Tensor]:
     return {"sum": values.sum(-1), "first": values[:, 0] ** 2}
 
 
+def listening_sockets() -> list[tuple[str, str, int]]:
+    """``(process name, address, port)`` of every socket listening in this process and the
+    processes under it (a local Ray's servers, agents and workers)."""
+    import psutil
+
+    me = psutil.Process()
+    found = []
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            found += [
+                (proc.name(), c.laddr.ip, c.laddr.port)
+                for c in proc.net_connections(kind="inet")
+                if c.status == psutil.CONN_LISTEN
+            ]
+        except psutil.NoSuchProcess:
+            continue  # a worker that ended meanwhile
+    return found
+
+
+def is_loopback(ip: str) -> bool:
+    address = ipaddress.ip_address(ip)
+    mapped = getattr(address, "ipv4_mapped", None)  # ::ffff:127.0.0.1, a dual-stack socket's form
+    return (mapped or address).is_loopback
+
+
 def test_local_batches_run_in_order_and_bad_workers_are_refused():
     assert map_batches(_pow, [(2, 3), (3, 2)], Workers("local")) == [8, 9]
     with pytest.raises(ValueError, match="backend must be one of"):
@@ -48,18 +83,23 @@ def test_local_batches_run_in_order_and_bad_workers_are_refused():
     assert {k: v.tolist() for k, v in split.items()} == {k: v.tolist() for k, v in _terms(values).items()}
 
 
+def test_loopback_addresses():
+    assert loopback_address(None) and loopback_address("127.0.0.1:6379") and loopback_address("localhost:1")
+    assert loopback_address("[::1]:6379") and loopback_address("ray://127.0.0.2:10001")
+    assert not loopback_address("10.0.0.5:6379") and not loopback_address("head.example:6379")
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not ray_available(), reason="Ray is not installed (the ray extra)")
-def test_a_sweep_on_local_ray_equals_the_sweep_in_one_process(tmp_path):
-    import ray
-
+def test_a_sweep_on_local_ray_equals_the_sweep_in_one_process_and_listens_on_loopback_only(tmp_path):
     ray_workers = Workers("ray", num_cpus=2)
     # one local Ray for both Ray sweeps (map_batches starts one only when none is running)
-    ray.init(num_cpus=2, include_dashboard=False, runtime_env=ray_workers.runtime_env())
-    try:
+    with ray_session(ray_workers):
         _compare(tmp_path, ray_workers)
-    finally:
-        ray.shutdown()
+        # the Ray's processes, the workers that ran the sweep's batches among them, still run
+        sockets = listening_sockets()
+    assert len({name for name, *_ in sockets}) >= 3, sockets  # gcs_server, raylet, workers, this driver
+    assert [s for s in sockets if not is_loopback(s[1])] == []
 
 
 def _compare(tmp_path, ray_workers: Workers) -> None:

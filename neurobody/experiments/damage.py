@@ -33,6 +33,7 @@ replays' E equal the exploration's, ``replay_max_abs_E_difference``);
 from __future__ import annotations
 
 import math
+import shutil
 import statistics
 import time
 from collections.abc import Sequence
@@ -63,8 +64,9 @@ from .robots import (
     robot_config,
     robot_parser,
     robot_settings,
+    save_records,
 )
-from .runs import new_out_folder
+from .runs import new_study, parse_resumable
 
 __all__ = ["DamageSettings", "DamageStudy", "SystemRecovery", "damage_main", "explore_damage", "plot_damage_figures"]
 
@@ -298,7 +300,9 @@ def _video_system(systems: Sequence[SystemRecovery]) -> int:
 def explore_damage(robot: Robot, damage: DamageSettings, settings: RobotSettings, out: Path) -> DamageStudy:
     """The exploration of ``robot`` damaged as ``damage`` says, each system's recovery, and a
     replay of one system before the damage and at the end; writes ``out / "exploration" /
-    "records"`` and (with ``settings.video`` and a GL backend) ``out / "before_after_damage.mp4"``."""
+    "records"`` and (with ``settings.video`` and a GL backend) ``out / "before_after_damage.mp4"``.
+    Called again on the ``out`` of a study killed part way, it goes on where the exploration
+    stopped (as :func:`~neurobody.experiments.robots.explore_robot`)."""
     s, out = settings, Path(out)
     if not damage.time + damage.baseline <= s.duration:
         raise ValueError(f"the run ({s.duration} s) must last the baseline ({damage.baseline} s) after the damage")
@@ -316,8 +320,8 @@ def explore_damage(robot: Robot, damage: DamageSettings, settings: RobotSettings
     config = robot_config(tau, speed_scale=scale, learning=learning)
     period = config.period
     hold = damage.hold if damage.hold is not None else 5 * period
-    context, records, checkpoints = _explore(damaged, s, config)
-    records.memmap(prefix=str(out / "exploration" / "records"))
+    context, records, checkpoints = _explore(damaged, s, config, out / "exploration" / "segments")
+    records = save_records(records, out / "exploration" / "records")
     seeds = [s.seed + b for b in range(s.seeds)]
     systems, traces = analyse_recovery(records, robot, damage, period, hold, seeds)
 
@@ -332,6 +336,7 @@ def explore_damage(robot: Robot, damage: DamageSettings, settings: RobotSettings
     ]
     body: MujocoBody = context["body"]
     body.close()
+    shutil.rmtree(out / "exploration" / "segments")  # in the records now; kept only to resume
     frames = [f for r in replays for f in r["frames"]]
     video = None
     if frames:
@@ -391,7 +396,7 @@ def damage_main(
     p.add_argument("--fraction", type=float, default=d["fraction"], help="fraction of E_pre that counts as recovered")
     p.add_argument("--baseline", type=float, default=d["baseline"], help="seconds averaged for E_pre and the final E")
     p.add_argument("--hold", type=float, default=None, help="seconds a recovery must last (default: 5 periods)")
-    args = p.parse_args(argv)
+    args, resume = parse_resumable(p, argv)
     out, settings = robot_settings(p, args)
     try:
         damage = DamageSettings(
@@ -406,7 +411,7 @@ def damage_main(
             raise ValueError(f"--duration {settings.duration} must last --baseline {damage.baseline} after the damage")
     except ValueError as err:
         p.error(str(err))
-    new_out_folder(out)
+    new_study(out, args, resume)
     # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
     torch.set_num_threads(1)
     result = explore_damage(robot, damage, settings, out)

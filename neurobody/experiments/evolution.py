@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -71,7 +72,7 @@ from .robots import (
     explore_robot,
     robot_config,
 )
-from .runs import new_out_folder
+from .runs import new_study, parse_resumable
 
 __all__ = [
     "MODES",
@@ -91,6 +92,8 @@ __all__ = [
 MODES = ("open_loop", "closed_loop")
 #: Records of an episode (every ``every`` neural steps).
 EPISODE_KEYS = ("body.com_pos", "phase.phi")
+#: The file in a study's folder that keeps its CMA-ES generations, so that a killed study resumes.
+GENERATIONS_LOG = "cma_es_generations.npz"
 #: The CMA-ES coordinates of a phase are in periods (1 = 2 pi), so one step size fits phases and
 #: weights (a weight's coordinate is the unit interval of its range).
 _TURN = 2 * math.pi
@@ -357,10 +360,22 @@ def _cma(layout: _Layout, settings: EvolutionSettings, run: int):
     )
 
 
-def evolve(robot: Robot, settings: EvolutionSettings, speed_scale: float, progress: bool = True) -> EvolutionSearch:
+def evolve(
+    robot: Robot, settings: EvolutionSettings, speed_scale: float, progress: bool = True, log: Path | None = None
+) -> EvolutionSearch:
     """``settings.seeds`` CMA-ES runs on ``robot``, each maximising the episode E of
     :class:`EpisodeEvaluator` within ``settings.budget`` simulated seconds; every generation of
-    every run is one batch."""
+    every run is one batch.
+
+    With ``log`` (an ``.npz`` file) every generation's episodes are saved there as it ends, and
+    the generations already there are not evaluated again: their candidates are asked anew
+    (CMA-ES is seeded, so they must be those saved) and told the saved E, so a search killed part
+    way goes on where it stopped, with the same numbers.
+
+    Raises:
+        ValueError: the budget holds no generation, or ``log`` holds candidates another search
+            asked (other settings or seeds).
+    """
     s = settings
     started = time.perf_counter()
     tau = s.tau if s.tau is not None else robot.tau
@@ -382,10 +397,16 @@ def evolve(robot: Robot, settings: EvolutionSettings, speed_scale: float, progre
             f" ({s.episode_periods} periods of {period:.3g} s): raise budget or lower population / episode_periods"
         )
     e, limbs, vectors = [], [], []
+    saved = dict(np.load(log)) if log is not None and log.is_file() else {"e": [], "limbs": [], "vectors": []}
     for g in range(generations):
         asks = np.array([[opt.ask() for _ in range(population)] for opt in runs])
         x = asks[..., : layout.dims].reshape(-1, layout.dims)
-        out = evaluator(layout.phases(x), layout.reflex_weights(x))
+        if g < len(saved["e"]):
+            if not np.array_equal(saved["vectors"][g], asks[..., : layout.dims]):
+                raise ValueError(f"{log} holds generations of another search (other settings or seeds)")
+            out = Episodes(e=torch.from_numpy(saved["e"][g]).flatten(), limbs=torch.from_numpy(saved["limbs"][g]))
+        else:
+            out = evaluator(layout.phases(x), layout.reflex_weights(x))
         fitness = torch.nan_to_num(out.e, nan=-math.inf).reshape(s.seeds, population).numpy()
         for opt, a, f in zip(runs, asks, fitness, strict=True):
             # cmaes minimises; a failed episode (NaN) is the worst, not an optimum
@@ -393,6 +414,8 @@ def evolve(robot: Robot, settings: EvolutionSettings, speed_scale: float, progre
         e.append(out.e.reshape(s.seeds, population).numpy())
         limbs.append(out.limbs.reshape(s.seeds, population, -1).numpy())
         vectors.append(asks[..., : layout.dims])
+        if log is not None and g >= len(saved["e"]):
+            _save_generations(log, {"e": e, "limbs": limbs, "vectors": vectors})
         if progress:
             print(f"{robot.name} CMA-ES generation {g + 1}/{generations}: best E so far {np.nanmax(np.stack(e)):.3f}")
     evaluator.close()
@@ -418,6 +441,13 @@ def evolve(robot: Robot, settings: EvolutionSettings, speed_scale: float, progre
         verified_e=verified,
         wall_s=time.perf_counter() - started,
     )
+
+
+def _save_generations(log: Path, generations: dict[str, list[np.ndarray]]) -> None:
+    """Replace ``log`` by the generations so far in one step (a kill leaves the old file or the new)."""
+    tmp = log.with_name(log.name + ".tmp.npz")
+    np.savez(tmp, **{k: np.stack(v) for k, v in generations.items()})
+    os.replace(tmp, log)
 
 
 # -- the exploration's side ------------------------------------------------------------------------
@@ -564,10 +594,14 @@ def evolution_study(
             :class:`~neurobody.experiments.robots.RobotSettings` of one to run first (its tau,
             control steps and speed scale are the CMA-ES's then).
         progress: print each generation.
+
+    Called again on the ``out`` of a study killed part way, it goes on where it stopped: an
+    exploration run here is resumed (or loaded, once complete), and the CMA-ES generations saved
+    in ``out /`` :data:`GENERATIONS_LOG` are not evaluated again.
     """
     s, out = settings, Path(out)
     exploration_wall = None
-    if isinstance(exploration, RobotSettings):
+    if isinstance(exploration, RobotSettings) and not (out / "exploration" / "summary.json").is_file():
         tau = s.tau if s.tau is not None else robot.tau
         scale = s.speed_scale or 1.0 / calibrate(robot, tau, s.control_steps)["speed_m_per_s"]
         started = time.perf_counter()
@@ -582,7 +616,7 @@ def evolution_study(
         ran.save(folder / "summary.json")
         exploration_wall = time.perf_counter() - started
     else:
-        folder = Path(exploration)
+        folder = out / "exploration" if isinstance(exploration, RobotSettings) else Path(exploration)
     side = load_exploration(folder)
     ex = side.summary
     # the exploration's records up to the budget (a longer exploration is compared over its start)
@@ -600,7 +634,7 @@ def evolution_study(
             f" exploration's is {ex.control_step_s:g} s: the searches must share it"
         )
     scale = s.speed_scale or ex.speed_scale
-    search = evolve(robot, EvolutionSettings(**(asdict(s) | {"tau": ex.tau})), scale, progress)
+    search = evolve(robot, EvolutionSettings(**(asdict(s) | {"tau": ex.tau})), scale, progress, out / GENERATIONS_LOG)
     runs = s.seeds
     cma_times = [search.times] * runs
     cma_best = [np.maximum.accumulate(np.nan_to_num(v, nan=-np.inf)) for v in search.e]
@@ -691,7 +725,9 @@ def plot_evolution_figure(result: EvolutionStudy, path: str | Path) -> None:
 
 
 # -- the command line ------------------------------------------------------------------------------
-def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, EvolutionSettings, str | RobotSettings]:
+def _parse(
+    robot: Robot, argv: Sequence[str] | None, doc: str
+) -> tuple[argparse.Namespace, bool, EvolutionSettings, str | RobotSettings]:
     d, r = EvolutionSettings(), RobotSettings()
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_evolve"), help="output folder (new)")
@@ -714,7 +750,7 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, Ev
     g.add_argument("--exploration-duration", type=float, default=None, help="its simulated s (default: --budget)")
     g.add_argument("--checkpoint", type=float, default=r.checkpoint, help="seconds between its replay checkpoints")
     g.add_argument("--window", type=float, default=r.window, help="seconds of each replayed behaviour")
-    args = p.parse_args(argv)
+    args, resume = parse_resumable(p, argv)
     if args.exploration is None and args.budget is None and args.exploration_duration is None:
         p.error("give --budget (or --exploration-duration), or --exploration to load one")
     try:
@@ -749,14 +785,15 @@ def _parse(robot: Robot, argv: Sequence[str] | None, doc: str) -> tuple[Path, Ev
         )
     except (ValueError, FileNotFoundError) as err:
         p.error(str(err))
-    return args.out, settings, exploration
+    return args, resume, settings, exploration
 
 
 def evolution_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
     """An evolve recipe: parse ``argv``, run :func:`evolution_study` into a new ``--out``, draw
     ``evolution.png``, save ``summary.json``; returns the summary."""
-    out, settings, exploration = _parse(robot, argv, doc or __doc__)
-    new_out_folder(out)
+    args, resume, settings, exploration = _parse(robot, argv, doc or __doc__)
+    out = args.out
+    new_study(out, args, resume)
     # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
     torch.set_num_threads(1)
     result = evolution_study(robot, settings, out, exploration)

@@ -54,7 +54,7 @@ from ..simulator import Simulator
 from .claims import claim_d, claim_e, claim_f, claims_table, mechanism_test
 from .massspring import massspring_circuit
 from .results import Result, unsaved
-from .runs import DEFAULT_STEPPING, Stepping, complete_run
+from .runs import DEFAULT_STEPPING, Stepping, reusable, run_batch
 
 __all__ = [
     "DEFAULT_PRESET",
@@ -226,13 +226,14 @@ def explore(
     the other (the same initial phases in each), and ``config``'s per-batch parameters have
     ``copies * 2 * seeds`` entries (a sweep's configurations in one batch); ``run.select`` takes
     one block out for :func:`analyse`. With ``resume`` a complete run of the same length and
-    ``label`` (saved in its meta) already in ``out`` is loaded instead of run again."""
+    ``label`` (saved in its meta) already in ``out`` is loaded instead of run again, and an
+    incomplete one is continued (:func:`~neurobody.experiments.runs.run_batch`)."""
     s = settings
     phases = random_phases(s.seeds, s.seed).repeat(2 * copies, 1)
     learning = torch.tensor([0.0] * s.seeds + [1.0] * s.seeds, dtype=torch.float64).repeat(copies)
     batch = len(learning)
-    steps = int(round(s.periods * PERIOD / config.dt))
-    if resume and (done := complete_run(out, steps, label)) is not None:
+    duration = s.periods * PERIOD
+    if resume and (done := reusable(out, duration, label)) is not None:
         return done, {"systems": batch, "steps": done.steps, "reused": str(out)}
     circuit = massspring_circuit(config.with_(learning=learning), initial_phase=phases)
     sim = Simulator(circuit, config.dt, record=RECORD, every=s.every, **stepping.options())
@@ -242,7 +243,10 @@ def explore(
     sim.run(state, sim.chunk * config.dt, progress=False)
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    run = sim.run(state, s.periods * PERIOD, out_dir=out, meta={"label": label})
+    if resume:
+        run, how = run_batch(sim, state, duration, out, label)
+    else:
+        run, how = sim.run(state, duration, out_dir=out, meta={"label": label}), "ran"
     wall = time.perf_counter() - start
     timing = {
         "systems": batch,
@@ -252,6 +256,8 @@ def explore(
         "system_steps_per_s": batch * run.steps / wall,
         "us_per_batch_step": 1e6 * wall / max(run.steps, 1),
     }
+    if how == "resumed":
+        timing["resumed"] = str(out)  # the wall time is only the part left
     return run, timing
 
 

@@ -2,16 +2,29 @@
 cluster by address) when Ray is installed, else one after the other in this process.
 
 Each task is one batch that writes its own run folder, so a resumed experiment skips the batches
-whose runs are complete (:func:`~neurobody.experiments.runs.complete_run`) whichever ran them.
+whose runs are complete, and finishes those a killed task left incomplete
+(:func:`~neurobody.experiments.runs.run_batch`), whichever ran them.
 Ray is an optional extra (``pip install -e ".[ray]"``).
+
+A local Ray (no address) listens on the loopback interface only, with no dashboard: Ray's
+cluster and job endpoints run code for whoever reaches them (Ray before its token authentication
+has none; with it, the token file is all that guards them), so a Ray reachable from the network
+runs code for anyone on it. On Linux Ray binds its servers to the machine's network
+address unless told it is alone (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, whose name says where
+that is its default): :func:`ray_session` tells it so for the processes it starts. A cluster is
+opened deliberately, outside this module: ``ray start --head --node-ip-address=ADDRESS`` on the
+head, ``ray start --address=ADDRESS:6379`` on the others, on a network you trust, then
+``Workers(address="ADDRESS:6379")`` (a recipe's ``--ray-address``). A cluster on this machine's
+loopback (an address ``127.0.0.1:PORT``) is joined the same loopback-only way.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import ipaddress
 import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
@@ -19,7 +32,16 @@ from typing import TypeVar
 import torch
 from torch import Tensor
 
-__all__ = ["BACKENDS", "Workers", "map_batches", "ray_available", "ray_session", "split_evaluate"]
+__all__ = [
+    "BACKENDS",
+    "Workers",
+    "loopback_address",
+    "loopback_only",
+    "map_batches",
+    "ray_available",
+    "ray_session",
+    "split_evaluate",
+]
 
 T = TypeVar("T")
 #: ``"auto"``: Ray when installed, else this process; ``"ray"``: Ray (an error if missing);
@@ -69,6 +91,47 @@ class Workers:
         return {"env_vars": {"PYTHONPATH": path, "OMP_NUM_THREADS": str(self.threads)}}
 
 
+#: Ray's switch between a Ray alone on this machine, on the loopback interface (``"0"``), and a
+#: cluster node on the machine's network address (its default on Linux), read by each process
+#: it starts and, when ``ray`` is imported, by this one
+_RAY_CLUSTER_SWITCH = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+def loopback_address(address: str | None) -> bool:
+    """Whether a Ray at ``address`` (``None``: a local one started here) is on this machine's
+    loopback interface, so that this process joins it there too."""
+    if address is None:
+        return True
+    host = address.removeprefix("ray://").rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+@contextmanager
+def loopback_only() -> Iterator[None]:
+    """Inside the block, a Ray started or joined from this process stays on the loopback
+    interface: its servers, workers and this driver bind 127.0.0.1 only (e.g. a cluster of
+    several nodes on one machine, ``ray.cluster_utils.Cluster``, started inside it)."""
+    from ray._private import ray_constants
+
+    before_env, before = os.environ.get(_RAY_CLUSTER_SWITCH), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[_RAY_CLUSTER_SWITCH] = "0"
+    # read at import: set for this process too, where ray was imported before
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = before
+        if before_env is None:
+            os.environ.pop(_RAY_CLUSTER_SWITCH)
+        else:
+            os.environ[_RAY_CLUSTER_SWITCH] = before_env
+
+
 def _in_task(fn: Callable[..., T], threads: int, args: tuple) -> T:
     torch.set_num_threads(threads)
     return fn(*args)
@@ -76,9 +139,10 @@ def _in_task(fn: Callable[..., T], threads: int, args: tuple) -> T:
 
 @contextmanager
 def ray_session(workers: Workers) -> Iterator[None]:
-    """Ray initialised for ``workers`` inside the block (a local Ray, or the cluster at
-    ``workers.address``) and shut down after, unless one was running already or ``workers`` does
-    not use Ray; :func:`map_batches` calls inside it share it."""
+    """Ray initialised for ``workers`` inside the block (a local Ray on the loopback interface
+    only, without a dashboard, or the cluster at ``workers.address``) and shut down after, unless
+    one was running already or ``workers`` does not use Ray; :func:`map_batches` calls inside it
+    share it."""
     if not workers.uses_ray:
         yield
         return
@@ -86,10 +150,17 @@ def ray_session(workers: Workers) -> Iterator[None]:
 
     started = not ray.is_initialized()
     if started:
-        if workers.address is None:
-            ray.init(num_cpus=workers.num_cpus, include_dashboard=False, runtime_env=workers.runtime_env())
-        else:
-            ray.init(address=workers.address)
+        where = loopback_only() if loopback_address(workers.address) else nullcontext()
+        with where:
+            if workers.address is None:
+                ray.init(
+                    num_cpus=workers.num_cpus,
+                    include_dashboard=False,
+                    runtime_env=workers.runtime_env(),
+                    _node_ip_address="127.0.0.1",
+                )
+            else:
+                ray.init(address=workers.address)
     try:
         yield
     finally:

@@ -42,6 +42,12 @@ stroke, E against E_d, the time mu spends in each regime).
 ``fig11_histograms_ci.png`` and ``stall.png`` draw them; ``--analyse RUN`` computes them again
 from a finished run's records. ``--stroke-filter PERIODS`` low-passes E a second time before eqs
 (9)-(10) (:attr:`~neurobody.architectures.PaperConfig.stroke_filter`, an addition).
+
+A study survives being killed: the exploration streams in segments of ``--checkpoint`` seconds,
+each a run folder whose checkpoints hold every copy's MuJoCo state with the neural state, and
+``--resume RUN`` goes on with the options RUN was started with (saved in ``arguments.json``),
+loading the complete segments and resuming the incomplete one, to the numbers of a study never
+interrupted (the damage and evolve recipes too).
 """
 
 from __future__ import annotations
@@ -50,6 +56,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -92,9 +99,10 @@ from ..architectures import PaperConfig, paper_circuit  # noqa: E402
 from ..architectures.paper import PRESETS  # noqa: E402
 from ..blocks.constants import EPS_STABLE, PERIOD  # noqa: E402
 from ..body import ExternalBody, HeldBody  # noqa: E402
+from ..recording import Run  # noqa: E402
 from ..simulator import Simulator  # noqa: E402
 from .results import Result, strict_json, unsaved  # noqa: E402
-from .runs import new_out_folder  # noqa: E402
+from .runs import new_study, parse_resumable  # noqa: E402
 
 __all__ = [
     "QUADRUPED",
@@ -334,8 +342,16 @@ class _Tracer(ExternalBody):
         self.frame_times.append(self.times[-1])
 
 
-def _explore(robot: Robot, settings: RobotSettings, config: PaperConfig) -> tuple[dict, TensorDict, list]:
-    """Run the exploration in checkpointed segments; return the context, records and checkpoints."""
+def _explore(
+    robot: Robot, settings: RobotSettings, config: PaperConfig, folder: Path | None = None
+) -> tuple[dict, TensorDict, list]:
+    """Run the exploration in checkpointed segments; return the context, records and checkpoints.
+
+    With ``folder`` each segment streams to a run folder of its own there (its checkpoints hold
+    the MuJoCo state of every copy), and segments found there are taken as they are: a complete
+    one is loaded (the body put in its final state), an incomplete one resumed
+    (:meth:`~neurobody.simulator.Simulator.resume`), so a killed study goes on where it stopped,
+    bit for bit."""
     batch, n = settings.seeds, len(robot.gait_phases)
     phases = torch.stack(
         [
@@ -366,7 +382,8 @@ def _explore(robot: Robot, settings: RobotSettings, config: PaperConfig) -> tupl
     with tqdm(total=round(total * dt, 6), unit="sim s", desc=f"{robot.name} exploration, {batch} systems") as bar:
         while done < total:
             n = min(segment, total - done)
-            run = sim.run(state, n * dt, t0=done * dt, progress=False)
+            out = None if folder is None else folder / f"segment_{len(pieces):05d}"
+            run = _segment(sim, state, n * dt, done * dt, out)
             pieces.append(run.records if not pieces else run.records[:, 1:])
             state, done = run.state, done + n
             checkpoints.append(_Checkpoint(done, state.clone(), body.get_state()))
@@ -375,6 +392,22 @@ def _explore(robot: Robot, settings: RobotSettings, config: PaperConfig) -> tupl
     records = torch.cat(pieces, dim=1)
     context = {"body": body, "circuit": circuit, "wall_s": wall, "scheme": run.meta["scheme"]}
     return context, records, checkpoints
+
+
+def _segment(sim: Simulator, state: TensorDict, duration: float, t0: float, out: Path | None) -> Run:
+    """One segment of an exploration from ``state`` at ``t0``, streamed to ``out`` if given, where
+    a complete run of it is loaded and an incomplete one resumed."""
+    if out is None:
+        return sim.run(state, duration, t0=t0, progress=False)
+    if (out / "meta.json").is_file():
+        saved = Run.load(out)
+        if saved.complete:
+            sim.body.set_state(saved.body_state.numpy())
+            return saved
+        return sim.resume(out, progress=False)
+    if out.exists():
+        shutil.rmtree(out)  # killed before its first checkpoint: nothing of it was kept
+    return sim.run(state, duration, t0=t0, out_dir=out, progress=False)
 
 
 def _visits(robot: Robot, records: TensorDict, period: float, eps: float = EPS_STABLE) -> list[list[LimbVisit]]:
@@ -665,7 +698,9 @@ def statistics_tables(statistics: dict, stall: dict) -> str:
 def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExploration:
     """The exploration of ``robot`` with and without reflex learning, its visits, and replays of
     the best and a medium behaviour; writes ``out / "exploration" / "records"`` and (with
-    ``settings.video`` and a GL backend) ``out / "best_behaviour.mp4"``."""
+    ``settings.video`` and a GL backend) ``out / "best_behaviour.mp4"``. The exploration streams
+    to ``out / "exploration" / "segments"`` (removed at the end), so that a study killed part way
+    and called again on ``out`` goes on where it stopped, with the same numbers."""
     s, out = settings, Path(out)
     tau = s.tau if s.tau is not None else robot.tau
     started = time.perf_counter()
@@ -675,8 +710,8 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
     learning = torch.tensor([0.0] * half + [1.0] * half, dtype=torch.float64)
     config = robot_config(tau, s.preset, speed_scale=scale, learning=learning, stroke_filter=s.stroke_filter)
     period = config.period
-    context, records, checkpoints = _explore(robot, s, config)
-    records.memmap(prefix=str(out / "exploration" / "records"))
+    context, records, checkpoints = _explore(robot, s, config, out / "exploration" / "segments")
+    records = save_records(records, out / "exploration" / "records")
     visits = _visits(robot, records, period, config.eps_stable)
 
     best, medium = _choose(visits, records)
@@ -687,6 +722,7 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
     mid = _replay(robot, s, config, context, records, checkpoints, medium, None)
     body: MujocoBody = context["body"]
     body.close()
+    shutil.rmtree(out / "exploration" / "segments")  # in the records now; kept only to resume
     video = None
     if top["frames"]:
         fps = 1.0 / (config.dt * s.control_steps * s.frame_every)
@@ -743,6 +779,13 @@ def explore_robot(robot: Robot, settings: RobotSettings, out: Path) -> RobotExpl
         stall=stall,
         figures=figures,
     )
+
+
+def save_records(records: TensorDict, folder: Path) -> TensorDict:
+    """``records`` memory-mapped into ``folder`` (replacing what a killed study left there)."""
+    if folder.exists():
+        shutil.rmtree(folder)
+    return records.memmap(prefix=str(folder))
 
 
 def plot_robot_figures(result: RobotExploration, out: Path) -> None:
@@ -927,14 +970,14 @@ def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None 
         metavar="RUN",
         help="run nothing: compute the statistics of the finished exploration in RUN again (statistics.json)",
     )
-    args = p.parse_args(argv)
+    args, resume = parse_resumable(p, argv)
     if args.analyse is not None:
         found = analyse_run(robot, args.analyse)
         print(f"{robot.name}: statistics of {args.analyse} written to {args.analyse / 'statistics.json'}")
         print("\n".join(statistics_lines(found["seed_statistics"], found["stall"])))
         return found
     out, settings = robot_settings(p, args)
-    new_out_folder(out)
+    new_study(out, args, resume)
     # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
     torch.set_num_threads(1)
     result = explore_robot(robot, settings, out)

@@ -1,17 +1,35 @@
 """What every experiment shares: the stepping options, new output folders, the reuse of complete
-runs on resume."""
+runs on resume, the continuation of a batch's run where a killed task left it, and the command
+line a study was started with, so that ``--resume RUN`` goes on with it."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..recording import Run
+from tensordict import TensorDict
 
-__all__ = ["DEFAULT_STEPPING", "LOOP_CHUNK", "UNROLLED_CHUNK", "Stepping", "complete_run", "new_out_folder"]
+from ..recording import Run, RunFolderError
+from ..simulator import Simulator
+from ..versioning import RunMismatchError
+
+__all__ = [
+    "DEFAULT_STEPPING",
+    "LOOP_CHUNK",
+    "UNROLLED_CHUNK",
+    "Stepping",
+    "new_out_folder",
+    "new_study",
+    "parse_resumable",
+    "reusable",
+    "run_batch",
+]
 
 #: steps per call: a looped chunk compiles one step whatever its length (a fused one takes its
 #: samples inside the call: 50 at the paper scale's every 100 steps); an unrolled one compiles
@@ -63,16 +81,86 @@ def new_out_folder(out: Path, resume: bool = False, hint: str = "") -> None:
     out.mkdir(parents=True, exist_ok=True)
 
 
-def complete_run(folder: Path, steps: int, label: str) -> Run | None:
-    """The run saved in ``folder`` if it completed all ``steps`` steps and its meta carries
-    ``label`` (what it ran, e.g. a sweep batch's configurations), so that a resumed experiment can
-    reuse it; else ``None``, and an incomplete or different run there is removed, to be run
-    again."""
-    meta = folder / "meta.json"
-    if meta.exists():
-        saved = json.loads(meta.read_text())
-        if saved.get("complete") and saved.get("steps") == steps and saved.get("label") == label:
-            return Run.load(folder)
+def run_batch(sim: Simulator, state: TensorDict, duration: float, folder: Path, label: str) -> tuple[Run, str]:
+    """A batch's run of ``duration`` s labelled ``label`` (saved in its meta) in ``folder``, and
+    how it was got: ``"reused"`` (a complete run of that label and duration was there),
+    ``"resumed"`` (an incomplete one was, left by a task killed part way: a dead worker, a lost
+    node, a killed driver; :meth:`~neurobody.simulator.Simulator.resume` finishes it) or
+    ``"ran"`` (anything else there is removed and the run made anew). So a task run again loses
+    none of the work its first attempt saved."""
+    saved = _saved(folder, duration, label)
+    if saved is not None:
+        if saved.complete:
+            return saved, "reused"
+        try:
+            return sim.resume(folder), "resumed"
+        except RunMismatchError:
+            pass  # made by another configuration (e.g. stepping): run anew
     if folder.exists():
         shutil.rmtree(folder)
-    return None
+    return sim.run(state, duration, out_dir=folder, meta={"label": label}), "ran"
+
+
+def reusable(folder: Path, duration: float, label: str) -> Run | None:
+    """The complete run of ``duration`` s labelled ``label`` in ``folder``, else ``None``."""
+    saved = _saved(folder, duration, label)
+    return saved if saved is not None and saved.complete else None
+
+
+def _saved(folder: Path, duration: float, label: str) -> Run | None:
+    """The run in ``folder`` if it loads and is one of ``duration`` s labelled ``label``."""
+    if not (folder / "meta.json").exists():
+        return None
+    try:
+        saved = Run.load(folder)
+    except (RunFolderError, RunMismatchError):
+        return None
+    return saved if saved.meta.get("label") == label and saved.meta.get("duration") == duration else None
+
+
+#: the file in a study's output folder that keeps the command line it was started with
+ARGUMENTS = "arguments.json"
+
+
+def parse_resumable(p: argparse.ArgumentParser, argv: Sequence[str] | None) -> tuple[argparse.Namespace, bool]:
+    """Parse ``argv`` with ``p`` (which has an ``--out``), adding ``--resume RUN``: a study started
+    with ``--out RUN`` goes on with the options it was started with (saved in ``RUN`` by
+    :func:`new_study`). Returns the options and whether they resume."""
+    p.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="RUN",
+        help="go on with the interrupted study in RUN, with the options it was started with (give no other)",
+    )
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = p.parse_args(argv)
+    if args.resume is None:
+        args.argv = argv
+        return args, False
+    if len(argv) != 2:
+        p.error("--resume RUN takes no other option: the study goes on with those it was started with")
+    saved = args.resume / ARGUMENTS
+    if not saved.is_file():
+        p.error(
+            f"{args.resume} holds no {ARGUMENTS}: it is not a study this recipe started, or one from before --resume"
+        )
+    argv = json.loads(saved.read_text()) + ["--out", str(args.resume)]
+    args = p.parse_args(argv)
+    args.argv = argv
+    return args, True
+
+
+def new_study(out: Path, args: argparse.Namespace, resume: bool) -> None:
+    """The output folder of a study parsed by :func:`parse_resumable`: a new one (refused where it
+    holds files) that keeps the command line, or on resume the study's own."""
+    new_out_folder(out, resume, hint=" (or --resume it)")
+    if not resume:
+        # the output folder is where the study is found again, not an option to keep
+        options, given = [], iter(args.argv)
+        for a in given:
+            if a == "--out":
+                next(given, None)
+            elif not a.startswith("--out="):
+                options.append(a)
+        (out / ARGUMENTS).write_text(json.dumps(options))

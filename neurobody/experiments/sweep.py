@@ -52,7 +52,7 @@ from .landscape import LandscapeDescription, describe_landscape, mass_radius, pl
 from .massspring import massspring_circuit
 from .parallel import Workers, map_batches
 from .results import Result, strict_json, unsaved
-from .runs import DEFAULT_STEPPING, Stepping, complete_run
+from .runs import DEFAULT_STEPPING, Stepping, run_batch
 
 __all__ = [
     "BATCHED",
@@ -270,7 +270,6 @@ def _landscape_batch(
     settings: SweepSettings,
     out: Path,
     stepping: Stepping,
-    resume: bool,
 ) -> tuple[dict, dict, dict]:
     """Stages 1-2 of one batch (``held``: the configurations as runs with mu held see them):
     one run in ``out / "runs" / f"landscape_{i}"`` holding, per unit, the grid's systems (mu = 0)
@@ -291,9 +290,12 @@ def _landscape_batch(
     print(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
     start = time.perf_counter()
     folder, label = Path(out) / "runs" / f"landscape_{i}", f"landscape {units}"
-    run = complete_run(folder, sim.steps_of(duration), label) if resume else None
-    run = run or sim.run(circuit.initial_state(len(phases)), duration, out_dir=folder, meta={"label": label})
+    # always reused or resumed where found: the folder holds only this batch's run, and a task
+    # run again (its worker died, its node was lost, the driver was killed) finishes its first attempt
+    run, how = run_batch(sim, circuit.initial_state(len(phases)), duration, folder, label)
     described = {"stage": "landscape", "units": units, "systems": len(phases), "wall_s": time.perf_counter() - start}
+    if how != "ran":
+        described[how] = str(folder)
     results, landscapes = {}, {}
     for u, names in enumerate(units):
         grid = run.select(u * per_unit, u * per_unit + n_grid)
@@ -320,17 +322,17 @@ def landscapes_and_wander(
     configs: dict[str, PaperConfig],
     out: Path,
     stepping: Stepping = DEFAULT_STEPPING,
-    resume: bool = False,
     workers: Workers = LOCAL,
 ) -> tuple[dict, list, dict[str, tuple[Landscape, Landscape]]]:
     """The basic landscape and the wander at mu = ``wander_mu`` of every configuration: per batch
     one run (saved in ``out / "runs"``, a task of ``workers``) holding, per unit, the grid's
-    systems (mu = 0) then the wander runs. With ``resume`` a complete run already there is reused.
+    systems (mu = 0) then the wander runs. A complete run of a batch already there is reused, an
+    incomplete one finished (:func:`~neurobody.experiments.runs.run_batch`).
 
     Returns the results per configuration name, a description of each batch, and the grid's and
     the wander runs' landscapes per name."""
     held = {n: with_mu_held(c) for n, c in configs.items()}
-    calls = [(i, units, held, settings, out, stepping, resume) for i, units in enumerate(batches(held))]
+    calls = [(i, units, held, settings, out, stepping) for i, units in enumerate(batches(held))]
     results, described, landscapes = {}, [], {}
     for r, d, lands in map_batches(_landscape_batch, calls, workers):
         results.update(r)
@@ -347,7 +349,6 @@ def _exploration_batch(
     settings: SweepSettings,
     out: Path,
     stepping: Stepping,
-    resume: bool,
 ) -> tuple[dict, dict]:
     """Stage 3 of one batch: one exploration run in ``out / "runs" / f"explore_{i}" / "run"``, one
     block of systems per unit. Returns the results per name and the batch's description."""
@@ -359,7 +360,8 @@ def _exploration_batch(
     config = batch_config([configs[u[0]] for u in units], per_unit)
     print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
     folder = Path(out) / "runs" / f"explore_{i}" / "run"
-    run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=resume, label=f"explore {units}")
+    # resume=True whatever the sweep's: a task run again finishes what its first attempt saved
+    run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=True, label=f"explore {units}")
     results = {}
     for u, names in enumerate(units):
         unit = configs[names[0]]
@@ -383,14 +385,13 @@ def explorations(
     configs: dict[str, PaperConfig],
     out: Path,
     stepping: Stepping = DEFAULT_STEPPING,
-    resume: bool = False,
     workers: Workers = LOCAL,
 ) -> tuple[dict, list]:
     """A short exploration of the basic and the learning system for every configuration
     (:func:`~neurobody.experiments.exploration.explore`, one run per batch saved in
     ``out / "runs"``, a task of ``workers``), with its statistics and claims (d) and (e).
     Returns the results per name and the batches."""
-    calls = [(i, units, configs, settings, out, stepping, resume) for i, units in enumerate(batches(configs))]
+    calls = [(i, units, configs, settings, out, stepping) for i, units in enumerate(batches(configs))]
     results, described = {}, []
     for r, d in map_batches(_exploration_batch, calls, workers):
         results.update(r)
@@ -405,17 +406,19 @@ def sweep(
     resume: bool = False,
     workers: Workers = LOCAL,
 ) -> SweepResult:
-    """Every stage for the configurations ``settings.names``, their runs saved in ``out / "runs"``
-    (with ``resume``, complete runs already there are reused), each batch a task of ``workers``
-    (Ray tasks or this process)."""
+    """Every stage for the configurations ``settings.names``, their runs saved in ``out / "runs"``,
+    each batch a task of ``workers`` (Ray tasks or this process). A batch's complete run already
+    there is reused and an incomplete one finished, so a task run again (its worker killed, its
+    node lost) or a sweep run again in its folder (``resume``, recorded in the settings: its
+    driver was killed) recomputes no finished batch."""
     configs = {name: CONFIGURATIONS[name][1].with_(dt=settings.dt) for name in settings.names}
     start = time.perf_counter()
-    results, described, landscapes = landscapes_and_wander(settings, configs, out, stepping, resume, workers)
+    results, described, landscapes = landscapes_and_wander(settings, configs, out, stepping, workers)
     if settings.lock:
         for name, config in configs.items():
             results[name] = {**results[name], "lock": lock_of(settings, config, stepping)}
     if settings.explore:
-        explored, more = explorations(settings, configs, out, stepping, resume, workers)
+        explored, more = explorations(settings, configs, out, stepping, workers)
         described += more
         for name in configs:
             results[name] = {**results[name], "explore": explored[name]}
