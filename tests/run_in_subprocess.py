@@ -110,14 +110,17 @@ ROBOT_BATCH, ROBOT_SECONDS, ROBOT_CONTROL = 2, 3.0, 2
 
 def robot_simulator(robot: str, fused: bool = True, checkpoint_seconds: float = 0.0) -> Simulator:
     """A co-simulation of ``robot`` ("swimmer" or "quadruped"), fused (the physics inside the C++
-    loop) or eager: ROBOT_BATCH copies, one basic and one learning, from seeded phases, a
-    checkpoint after every call of the stepper by default."""
+    loop) or eager: ROBOT_BATCH copies, one basic and one learning, from seeded phases, its first
+    limb weakened half way (a damage schedule), a checkpoint after every call of the stepper by
+    default."""
+    from bodies.mujoco_body import MuscleDamage
     from neurobody.architectures import paper_circuit
     from neurobody.body import HeldBody
     from neurobody.experiments.robots import EXPLORATION_KEYS, QUADRUPED, SWIMMER, robot_config
 
     spec = {"swimmer": SWIMMER, "quadruped": QUADRUPED}[robot]
     body = spec.make_body(ROBOT_BATCH)
+    body.set_damage([MuscleDamage(ROBOT_SECONDS / 2, (body.muscle_map.pairs[0].joint,), 0.3)])
     learning = torch.tensor([0.0, 1.0], dtype=torch.float64)
     config = robot_config(spec.tau, speed_scale=20.0, learning=learning)
     gen = torch.Generator().manual_seed(7)

@@ -181,9 +181,10 @@ def test_a_cut_records_file_is_named(whole, tmp_path):
 @pytest.mark.parametrize("robot, fused", [("swimmer", True), ("quadruped", False)])
 def test_a_robot_run_killed_at_random_resumes_bit_for_bit(robot, fused, tmp_path):
     """A co-simulated robot (ROBOT_BATCH copies; the swimmer with MuJoCo inside the fused loop,
-    the quadruped stepped eagerly, the body advanced between chunks): killed with SIGKILL at
-    random writes, its folder resumes, the body put back from the checkpoint's MuJoCo state, to
-    the records, events, neural state and MuJoCo state of the run never interrupted."""
+    the quadruped stepped eagerly, the body advanced between chunks; each with a limb weakened
+    half way): killed with SIGKILL at random writes, its folder resumes, the body put back from
+    the checkpoint's MuJoCo state (the damage schedule following its time), to the records,
+    events, neural state and MuJoCo state of the run never interrupted."""
     with pytest.MonkeyPatch.context() as m:
         calls = child.count_writes(patch=m.setattr)
         whole = child.robot_run(robot, tmp_path / "whole", fused)
