@@ -41,6 +41,7 @@ nav:
       - Your own blocks: tutorial_custom_block.md
       - Your own MJCF body: tutorial_mjcf_body.md
       - Coupling matrices, the fused path and gradients: tutorial_networks.md
+      - Reinforcement learning through the environment: tutorial_rl.md
   - Reproduction:
       - Claim by claim: reproduction.md
       - Where the paper is under-specified: paper_gaps.md

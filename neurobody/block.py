@@ -204,7 +204,7 @@ class Block(nn.Module):
             if not bool(torch.isfinite(t).all()):
                 raise ValueError(f"constant {name!r} must be finite, got {_show(t)}")
         self._per_system.discard(name)
-        self.register_buffer(name, t)
+        self.register_buffer(name, t.contiguous())  # the fused step reads it by address
 
     def register_per_system(self, name: str, value: Tensor) -> None:
         """Hold ``value`` ``[B, *shape]`` as one value per system of a batch of ``B`` (``B = 1``:
@@ -224,7 +224,7 @@ class Block(nn.Module):
             )
         if not bool(torch.isfinite(t).all()):
             raise ValueError(f"per-system value {name!r} must be finite, got {_show(t)}")
-        self.register_buffer(name, t)
+        self.register_buffer(name, t.contiguous())
         self._per_system.add(name)
 
     def parameter_batch_sizes(self) -> dict[str, int]:

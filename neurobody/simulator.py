@@ -163,6 +163,16 @@ class Simulator:
         # evaluation of the circuit costs a millisecond, a control step's worth of neural steps)
         self._held_command: Tensor | None = None
         self._event_specs: dict[str, tuple[int, torch.dtype, torch.dtype]] = {}
+        # what a run finds out once (a short run, an environment's step, pays it once): the
+        # shapes the blocks compute per batch, dtype and device; the events, from a probe step,
+        # per dtype and device; the circuit's hash while none of its tensors changes
+        self._checked: set[tuple] = set()
+        #: the run's circuit tensors, by address, in-place version, dtype and shape
+        self._tensors_key: tuple = ()
+        #: the circuit's tensors that require a gradient (a run steps eagerly where any does)
+        self._grad: list[str] = []
+        self._probed: dict[tuple, dict[str, tuple[int, torch.dtype, torch.dtype]]] = {}
+        self._hash: tuple[tuple, str] | None = None
         self.body = body
         self._command = PortRef(body_block, BODY_INPUT)
         if body is not None:
@@ -301,9 +311,8 @@ class Simulator:
             return (self.advance_loop if self.loop else self.advance)(*args)
 
     def _advance_fn(self, n: int, yc: Tensor, yd: Tensor):
-        if self.compile and self.circuit.requiring_grad():
-            names = ", ".join(self.circuit.requiring_grad())
-            self._fall_back(f"{names} require(s) a gradient, which only eager stepping gives", False)
+        if self.compile and self._grad:
+            self._fall_back(f"{', '.join(self._grad)} require(s) a gradient, which only eager stepping gives", False)
         if self.compile == "fused" and not (self._compiled is not None and self._compiled.fits(yc, yd)):
             try:
                 self._compiled = FusedStepper(
@@ -529,7 +538,8 @@ class Simulator:
         shape = (batch_of(yc), n_samples(steps, self.every))
         recorder = Recorder(out_dir, *shape, self._shapes, widths, yc.dtype, info, fsync=fsync)
         recorder.sample(t0, self._read(yc, yd))
-        recorder.flush(self.circuit.to_tensordict(yc, yd), t0, 0, False, self._body_state())
+        if recorder.path is not None:
+            recorder.flush(self.circuit.to_tensordict(yc, yd), t0, 0, False, self._body_state())
         return self._stream(recorder, yc, yd, t0, steps, 0, progress)
 
     def resume(
@@ -592,16 +602,23 @@ class Simulator:
                 f"{'.'.join((k,) if isinstance(k, str) else k)}: {v.dtype} on {v.device}" for k, v in leaves.items()
             )
             raise ValueError(f"the state must be of one floating dtype on one device, got {listing}")
-        if self.body is not None and self.circuit.requiring_grad():
+        tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())
+        self._grad = self.circuit.requiring_grad() if any(t.requires_grad for t in tensors) else []
+        if self.body is not None and self._grad:
             raise ValueError(
-                f"{', '.join(self.circuit.requiring_grad())} require(s) a gradient, but the body"
+                f"{', '.join(self._grad)} require(s) a gradient, but the body"
                 f" {type(self.body).__name__} advances outside torch (MuJoCo is not differentiable), so no"
                 " gradient flows through it: differentiate a circuit with a native body (e.g. the mass-spring)"
             )
         yc, yd = self.circuit.pack(state)
         self.circuit.to(dtype=yc.dtype, device=yc.device)
-        self.circuit.check_batch(batch_of(yc))
-        self.circuit.check_shapes(yc, yd)
+        tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())  # cast by circuit.to
+        self._tensors_key = tuple((t.data_ptr(), t._version, t.dtype, tuple(t.shape)) for t in tensors)
+        checked = (batch_of(yc), yc.dtype, yc.device, tuple(tuple(t.shape) for t in tensors))
+        if checked not in self._checked:
+            self.circuit.check_batch(batch_of(yc))
+            self.circuit.check_shapes(yc, yd)
+            self._checked.add(checked)
         return yc, yd
 
     def _configuration(self, yc: Tensor, t0: float, duration: float) -> dict:
@@ -621,7 +638,7 @@ class Simulator:
             "dtype": str(yc.dtype),
             "record": [str(k) for k in self.record_keys],
             "circuit": self.circuit.describe(),
-            "circuit_hash": circuit_hash(self.circuit),
+            "circuit_hash": self._circuit_hash(),
             "torch": torch.__version__,
             "scheme": self._scheme(),
             "body": self._body_description(),
@@ -719,10 +736,21 @@ class Simulator:
     def _read(self, yc: Tensor, yd: Tensor) -> dict[tuple[str, str], Tensor]:
         return {(k.block, k.port): v for k, v in self.circuit.read(self.record_keys, yc, yd).items()}
 
+    def _circuit_hash(self) -> str:
+        """:func:`~neurobody.versioning.circuit_hash`, computed again only where a tensor of the
+        circuit is another or was written in place (its version counter)."""
+        if self._hash is None or self._hash[0] != self._tensors_key:
+            self._hash = (self._tensors_key, circuit_hash(self.circuit))
+        return self._hash[1]
+
     def _event_widths(self, yc: Tensor, yd: Tensor, t0: float) -> dict[str, int]:
-        """The events the circuit emits and their widths, from one probe step."""
-        _, _, events = self.step(yc, yd, torch.tensor(t0, dtype=torch.float64))
-        self._event_specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
+        """The events the circuit emits and their widths, from one probe step (once per dtype and
+        device: they do not depend on the values)."""
+        if (yc.dtype, yc.device) not in self._probed:
+            _, _, events = self.step(yc, yd, torch.tensor(t0, dtype=torch.float64))
+            specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
+            self._probed[yc.dtype, yc.device] = specs
+        self._event_specs = self._probed[yc.dtype, yc.device]
         if self.compile:
             # compile now, before the run's description is written, so that it names the path
             # that runs: a step that cannot be fused runs as compile="cpp_wrapper", one that

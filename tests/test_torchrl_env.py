@@ -94,3 +94,19 @@ def test_the_muscle_commands_can_be_the_action():
     # the alpha motor neurons no longer drive the body: a zero command leaves it at rest
     rollout = env.rollout(3, lambda td: td.set("action", torch.zeros(2, 3, dtype=torch.float64)))
     torch.testing.assert_close(rollout["next", "body", "length"], torch.full((2, 3, 3), 2.0, dtype=torch.float64))
+
+
+def test_the_fused_environment_equals_the_eager_one():
+    """The control steps run through the fused step (observations and reward read in the same
+    call), and give the eager environment's rollout."""
+    envs = [_env(batch=3, control_steps=4, fused=fused) for fused in (True, False)]
+    torch.manual_seed(0)
+    actions = 0.41 + 0.32 * torch.rand(5, 3, 1, dtype=torch.float64)
+    rollouts = []
+    for env in envs:
+        env.reset()
+        steps = [env.step(TensorDict({"action": a}, batch_size=[3]))["next"] for a in actions]
+        rollouts.append(torch.stack(steps, dim=1))
+    assert [env.stepping for env in envs] == ["fused", "eager"]
+    for key in [("phase", "phi"), ("performance", "E"), ("body", "com_pos"), "reward"]:
+        torch.testing.assert_close(rollouts[0][key], rollouts[1][key], rtol=0, atol=1e-12, msg=str(key))

@@ -11,6 +11,7 @@ Every spec is derived from the ports' declared shapes, with a leading batch dime
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 
 import torch
@@ -21,6 +22,7 @@ from torchrl.envs import EnvBase
 
 from ..blocks.held import HeldInput
 from ..circuit import Circuit, PortRef, WiringError, parse_ref
+from ..fused import FusedStepper, FusionError
 from ..simulator import Simulator
 
 __all__ = ["CircuitEnv"]
@@ -42,6 +44,10 @@ class CircuitEnv(EnvBase):
         initial_state: ``initial_state(batch)`` -> the circuit's state TensorDict to start from;
             default ``circuit.initial_state``. The action starts at the value the input read there.
         action_block: the name of the added :class:`~neurobody.blocks.held.HeldInput` block.
+        fused: step the control steps through the fused step (:mod:`neurobody.fused`: one C++
+            call per environment step, which also reads the observations and the reward); where
+            the circuit cannot be fused (or needs gradients), the steps run eagerly, with a
+            warning naming why. ``False``: always eagerly.
 
     A system whose state stops being finite is terminated. ``"_reset"`` masks reset only the
     systems they mark.
@@ -60,6 +66,7 @@ class CircuitEnv(EnvBase):
         max_steps: int | None = None,
         initial_state: Callable[[int], TensorDict] | None = None,
         action_block: str = "action",
+        fused: bool = True,
     ) -> None:
         if int(batch) < 1 or int(control_steps) < 1:
             raise ValueError(f"batch and control_steps must be >= 1, got batch={batch}, control_steps={control_steps}")
@@ -103,6 +110,10 @@ class CircuitEnv(EnvBase):
         self._yc, self._yd = self.circuit.pack(self._start_state(b))
         self._t = torch.zeros((), dtype=f64)
         self._steps = torch.zeros(b, dtype=torch.long)
+        self._fused = bool(fused)
+        #: what a step reads: the observations and the reward (a port may be both)
+        self._read_keys = list(dict.fromkeys([*self._observed, self._reward]))
+        self._stepper: FusedStepper | None = None
 
     # -- EnvBase ------------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -123,7 +134,14 @@ class CircuitEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         command = tensordict.get(self.action_key).to(self._yc.dtype)
         yc, yd = self.circuit.assign(self._yc, self._yd, self._action_block, {"value": command})
-        yc, yd, _, _ = self.simulator.advance(yc, yd, self._t, self.control_steps)
+        stepper = self._fused_stepper(yc, yd)
+        read = None
+        if stepper is None:
+            yc, yd, _, _ = self.simulator.advance(yc, yd, self._t, self.control_steps)
+        else:
+            n = torch.tensor(self.control_steps, dtype=torch.int64)
+            yc, yd, _, samples, _ = stepper(yc, yd, self._t, n)
+            read = dict(zip(self._read_keys, samples, strict=True))
         self._yc, self._yd = yc, yd
         self._t = self._t + self.control_steps * self.simulator.dt
         self._steps += 1
@@ -132,10 +150,16 @@ class CircuitEnv(EnvBase):
         truncated = torch.zeros_like(terminated)
         if self.max_steps is not None:
             truncated = (self._steps >= self.max_steps).reshape(b, 1) & ~terminated
-        reward = self.circuit.read([self._reward], yc, yd)[self._reward].reshape(b, 1)
-        return self._observe(
-            {"reward": reward, "done": terminated | truncated, "terminated": terminated, "truncated": truncated}
-        )
+        if read is None:
+            read = self.circuit.read(self._read_keys, yc, yd)
+        reward = read[self._reward].reshape(b, 1).clone()
+        flags = {"reward": reward, "done": terminated | truncated, "terminated": terminated, "truncated": truncated}
+        return self._observe(flags, read)
+
+    @property
+    def stepping(self) -> str:
+        """``"fused"`` while the control steps run through the fused step, else ``"eager"``."""
+        return "fused" if self._fused else "eager"
 
     def _set_seed(self, seed: int | None) -> None:
         # the dynamics are deterministic; the seed makes the specs' random actions repeatable
@@ -149,9 +173,35 @@ class CircuitEnv(EnvBase):
         held = self.circuit.blocks[self._action_block].initial_state(batch, torch.float64, torch.device("cpu"))
         return start.update({self._action_block: TensorDict(held, batch_size=[batch])})
 
-    def _observe(self, extra: dict[str, Tensor]) -> TensorDict:
-        values = self.circuit.read(self._observed, self._yc, self._yd)
+    def _fused_stepper(self, yc: Tensor, yd: Tensor) -> FusedStepper | None:
+        """The fused step of ``control_steps`` steps that reads the observations and the reward,
+        built at the first step (``None``: stepping eagerly)."""
+        if not self._fused:
+            return None
+        if self._stepper is None or not self._stepper.fits(yc, yd):
+            try:
+                if self.circuit.requiring_grad():
+                    raise FusionError(f"{', '.join(self.circuit.requiring_grad())} require(s) a gradient")
+                self._stepper = FusedStepper(
+                    self.simulator.step,
+                    lambda yc, yd: list(self.circuit.read(self._read_keys, yc, yd).values()),
+                    self.circuit,
+                    yc,
+                    yd,
+                    [],  # the environment logs no events
+                    1,
+                    self.simulator.dt,
+                )
+            except FusionError as error:
+                warnings.warn(f"{error}; the environment steps eagerly instead", stacklevel=4)
+                self._fused = False
+                return None
+        return self._stepper
+
+    def _observe(self, extra: dict[str, Tensor], values: dict | None = None) -> TensorDict:
+        if values is None:
+            values = self.circuit.read(self._observed, self._yc, self._yd)
         out = TensorDict(extra, batch_size=self.batch_size)
-        for ref, value in values.items():
-            out[ref.block, ref.port] = value.clone()
+        for ref in self._observed:
+            out[ref.block, ref.port] = values[ref].clone()
         return out

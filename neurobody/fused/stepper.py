@@ -379,10 +379,12 @@ class FusedStepper:
         ``circuit.to(dtype)`` may have replaced them; values changed in place need nothing)."""
         current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
         for buf, (shape, dtype), (_, _, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
-            if buf.shape != shape or buf.dtype != dtype or not buf.is_contiguous():
+            if buf.shape != shape or buf.dtype != dtype:
                 raise FusionError(
                     f"buffer {leaf} is now {tuple(buf.shape)} {buf.dtype}, fused as {tuple(shape)} {dtype}"
                 )
+            if not buf.is_contiguous():
+                raise FusionError(f"buffer {leaf} is not contiguous: the fused step reads it by address")
         # the tensors are kept, so that the addresses stay theirs
         self._buffers, self._pointers = current, [b.data_ptr() for b in current]
 

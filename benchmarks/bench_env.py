@@ -1,0 +1,102 @@
+"""The TorchRL environment against the simulator, and a short run against a long one.
+
+The paper's mass-spring circuit (Figure 1, learning on) at batch 64 as
+:class:`~neurobody.envs.CircuitEnv` with the CPGs' ``z`` as the action and 10 RK4 steps per
+environment step, against :class:`~neurobody.simulator.Simulator` (``compile="fused"``) on the
+same circuit and batch, both in system-steps per second; and a 100-step ``Simulator.run``
+against a 100,000-step one (a run's fixed cost per call). The two sides of each ratio alternate
+in short rounds, so that a shared machine's load hits both alike; the ratio is the median.
+Goals: the environment >= 0.5 of the simulator; a 100-step run >= 0.8 of a long run.
+
+    python -m benchmarks.bench_env [--rounds 5] [--batch 64] [--control-steps 10] [--eager]
+
+``--eager`` adds the environment stepping eagerly (``fused=False``), the path it had before.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+from tensordict import TensorDict
+
+from neurobody.architectures import PaperConfig
+from neurobody.envs import CircuitEnv
+from neurobody.experiments.massspring import massspring_circuit
+from neurobody.simulator import Simulator
+
+DT = 0.01
+OBSERVED = ["phase.phi", "performance.E", "controller.mu"]
+
+
+def circuit(batch: int):
+    phases = (2 * torch.rand(batch, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64) - 1) * 3.14
+    return massspring_circuit(PaperConfig(learning=1.0), initial_phase=phases)
+
+
+def env_rate(env: CircuitEnv, steps: int) -> float:
+    """System-steps per second of ``steps`` environment steps with a constant action."""
+    action = TensorDict({"action": torch.full((env.batch_size[0], 1), 0.6, dtype=torch.float64)}, env.batch_size)
+    env.reset()
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(action)
+    return env.batch_size[0] * env.control_steps * steps / (time.perf_counter() - start)
+
+
+def run_rate(sim: Simulator, state, steps: int, repeats: int) -> float:
+    """System-steps per second of ``repeats`` runs of ``steps`` steps."""
+    start = time.perf_counter()
+    for _ in range(repeats):
+        sim.run(state, steps * DT)
+    return state.batch_size[0] * steps * repeats / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--control-steps", type=int, default=10)
+    parser.add_argument("--eager", action="store_true", help="also time the environment stepping eagerly")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    b, k = args.batch, args.control_steps
+    envs = {"fused": CircuitEnv(circuit(b), "cpg.z", OBSERVED, "performance.E", batch=b, dt=DT, control_steps=k)}
+    if args.eager:
+        envs["eager"] = CircuitEnv(
+            circuit(b), "cpg.z", OBSERVED, "performance.E", batch=b, dt=DT, control_steps=k, fused=False
+        )
+    c = circuit(b)
+    sim = Simulator(c, DT, record=["performance.E"], every=100, chunk=5000, compile="fused", progress=False)
+    state = c.initial_state(b)
+    small = circuit(8)
+    short_sim = Simulator(small, DT, record=["performance.E"], every=100, chunk=5000, compile="fused", progress=False)
+    short_state = small.initial_state(8)
+    # compile and warm up every path
+    for env in envs.values():
+        env_rate(env, 3)
+    run_rate(sim, state, 1000, 1)
+    run_rate(short_sim, short_state, 100, 3)
+    rates: dict[str, list[float]] = {name: [] for name in [*(f"env {n}" for n in envs), "simulator", "short", "long"]}
+    for _ in range(args.rounds):
+        for name, env in envs.items():
+            rates[f"env {name}"].append(env_rate(env, 200))
+        rates["simulator"].append(run_rate(sim, state, 20_000, 1))
+        rates["short"].append(run_rate(short_sim, short_state, 100, 50))
+        rates["long"].append(run_rate(short_sim, short_state, 100_000, 1))
+    median = {name: statistics.median(r) for name, r in rates.items()}
+    print(f"batch {b}, {k} RK4 steps per environment step, one thread, {args.rounds} rounds (medians):")
+    for name in envs:
+        ratio = median[f"env {name}"] / median["simulator"]
+        print(f"  env ({name}): {median[f'env {name}']:.3g} system-steps/s = {ratio:.2f} x the simulator")
+    print(f"  simulator (fused, runs of 20,000 steps): {median['simulator']:.3g} system-steps/s")
+    print(
+        f"batch 8: a 100-step run {median['short']:.3g} system-steps/s, a 100,000-step run {median['long']:.3g}:"
+        f" {median['short'] / median['long']:.2f} x"
+    )
+
+
+if __name__ == "__main__":
+    main()
