@@ -3,7 +3,11 @@
 from .block import Block, Event, Port, as_parameter, heaviside
 from .body import BODY_INPUT, BODY_OUTPUTS, ExternalBody, NativeBody
 from .circuit import Circuit, PortRef, WiringError
+from .fused import FusionError
 from .integrators import INTEGRATORS, euler_step, get_integrator, rk4_step
+from .recording import EventLog, Run, RunFolderError
+from .simulator import SimulationError, Simulator
+from .versioning import RunMismatchError
 
 #: the package version (pyproject.toml reads it; saved in every run's meta)
 __version__ = "0.1.0"
@@ -26,4 +30,11 @@ __all__ = [
     "euler_step",
     "get_integrator",
     "rk4_step",
+    "Simulator",
+    "SimulationError",
+    "FusionError",
+    "Run",
+    "EventLog",
+    "RunFolderError",
+    "RunMismatchError",
 ]
