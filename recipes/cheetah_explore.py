@@ -16,9 +16,8 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-import torch
-
 from neurobody.experiments.cheetah import CheetahSettings, cheetah_exploration, plot_cheetah_figures
+from neurobody.experiments.robot_engine import one_thread
 from neurobody.experiments.runs import new_out_folder
 
 DEFAULT = CheetahSettings()
@@ -55,7 +54,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[Path, CheetahSettings
 def main(argv: Sequence[str] | None = None) -> dict:
     out, settings = parse_args(argv)
     new_out_folder(out)
-    torch.set_num_threads(1)
+    one_thread()
     result = cheetah_exploration(settings, out)
     plot_cheetah_figures(result, out)
     result.save(out / "summary.json")

@@ -4,7 +4,7 @@ run (the muscles of both its hip joints keep ``--factor`` of their strength; 0: 
 paralysed and hangs passive), its performance drops, the exploration resumes and finds a new gait.
 
 The damage scales each muscle's whole force (eq 15) and its tension signal (eq 4) at once
-(:class:`bodies.mujoco_body.MuscleDamage`). Recovery, performance regained and the change of
+(:class:`bodies.mujoco.MuscleDamage`). Recovery, performance regained and the change of
 gait (limb phases) per system: see :mod:`neurobody.experiments.damage`.
 
     python recipes/quadruped_damage.py --out runs/qd_small --seeds 4 --duration 300 --damage-time 120 --baseline 60
@@ -21,14 +21,14 @@ from collections.abc import Sequence
 
 from bodies.quadruped import LEGS
 from neurobody.experiments.damage import damage_main
-from neurobody.experiments.robots import QUADRUPED
+from neurobody.experiments.robot_registry import load_robot
 
 #: Each leg's joints: the horizontal (fore-aft) and the vertical (lift) hip.
 LEG_JOINTS = {leg: (f"hip_h_{leg}", f"hip_v_{leg}") for leg in LEGS}
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    return damage_main(QUADRUPED, LEG_JOINTS, argv, __doc__)
+    return damage_main(load_robot("quadruped"), LEG_JOINTS, argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -30,11 +30,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from neurobody.experiments.robots import QUADRUPED, robot_main
+from neurobody.experiments.robot_registry import load_robot
+from neurobody.experiments.robots import robot_main
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    return robot_main(QUADRUPED, argv, __doc__)
+    return robot_main(load_robot("quadruped"), argv, __doc__)
 
 
 if __name__ == "__main__":

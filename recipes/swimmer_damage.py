@@ -6,7 +6,7 @@ finds a new stroke with the other two arms.
 
 The damage scales each muscle's whole force (eq 15) at once; the arm's Ib signal, the fin's
 bending angle (section 4.5.1), still reports the limp fin's motion
-(:class:`bodies.mujoco_body.MuscleDamage`). Recovery, performance regained and the change of gait
+(:class:`bodies.mujoco.MuscleDamage`). Recovery, performance regained and the change of gait
 (arm phases) per system: see :mod:`neurobody.experiments.damage`.
 
     python recipes/swimmer_damage.py --out runs/sd_small --seeds 4 --duration 300 --damage-time 120 --baseline 60
@@ -22,14 +22,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from neurobody.experiments.damage import damage_main
-from neurobody.experiments.robots import SWIMMER
+from neurobody.experiments.robot_registry import load_robot
 
 #: Each arm's muscle joint.
 ARM_JOINTS = {f"arm_{i}": (f"arm_{i}",) for i in range(3)}
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    return damage_main(SWIMMER, ARM_JOINTS, argv, __doc__)
+    return damage_main(load_robot("swimmer"), ARM_JOINTS, argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -23,11 +23,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from neurobody.experiments.evolution import evolution_main
-from neurobody.experiments.robots import SWIMMER
+from neurobody.experiments.robot_registry import load_robot
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    return evolution_main(SWIMMER, argv, __doc__)
+    return evolution_main(load_robot("swimmer"), argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -29,11 +29,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from neurobody.experiments.robots import SWIMMER, robot_main
+from neurobody.experiments.robot_registry import load_robot
+from neurobody.experiments.robots import robot_main
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    return robot_main(SWIMMER, argv, __doc__)
+    return robot_main(load_robot("swimmer"), argv, __doc__)
 
 
 if __name__ == "__main__":

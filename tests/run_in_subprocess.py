@@ -113,12 +113,13 @@ def robot_simulator(robot: str, fused: bool = True, checkpoint_seconds: float = 
     loop) or eager: ROBOT_BATCH copies, one basic and one learning, from seeded phases, its first
     limb weakened half way (a damage schedule), a checkpoint after every call of the stepper by
     default."""
-    from bodies.mujoco_body import MuscleDamage
+    from bodies.mujoco import MuscleDamage
     from neurobody.architectures import paper_circuit
     from neurobody.body import HeldBody
-    from neurobody.experiments.robots import EXPLORATION_KEYS, QUADRUPED, SWIMMER, robot_config
+    from neurobody.experiments.robot_engine import EXPLORATION_KEYS, robot_config
+    from neurobody.experiments.robot_registry import load_robot
 
-    spec = {"swimmer": SWIMMER, "quadruped": QUADRUPED}[robot]
+    spec = load_robot(robot)
     body = spec.make_body(ROBOT_BATCH)
     body.set_damage([MuscleDamage(ROBOT_SECONDS / 2, (body.muscle_map.pairs[0].joint,), 0.3)])
     learning = torch.tensor([0.0, 1.0], dtype=torch.float64)
@@ -145,13 +146,15 @@ def robot_run(robot: str, out: Path, fused: bool = True, seconds: float = ROBOT_
 
 
 def recipe_exploration(folder: Path | None):
-    """The swimmer recipe's exploration (``_explore``: 2 systems, 3 s in segments of 1 s),
+    """The swimmer recipe's exploration (``explore``: 2 systems, 3 s in segments of 1 s),
     streamed to segment run folders in ``folder`` (``None``: in memory)."""
-    from neurobody.experiments.robots import SWIMMER, RobotSettings, _explore, robot_config
+    from neurobody.experiments.robot_engine import RobotSettings, explore, robot_config
+    from neurobody.experiments.robot_registry import load_robot
 
+    swimmer = load_robot("swimmer")
     settings = RobotSettings(seeds=2, duration=3.0, checkpoint=1.0, speed_scale=20.0, video=False)
-    config = robot_config(SWIMMER.tau, speed_scale=20.0, learning=torch.tensor([0.0, 1.0], dtype=torch.float64))
-    return _explore(SWIMMER, settings, config, folder)
+    config = robot_config(swimmer.tau, speed_scale=20.0, learning=torch.tensor([0.0, 1.0], dtype=torch.float64))
+    return explore(swimmer, settings, config, folder)
 
 
 def digest(run: Run) -> str:

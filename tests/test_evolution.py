@@ -15,17 +15,11 @@ import torch
 
 from neurobody.analysis.phase_space import torus_distance
 from neurobody.analysis.plotting_evolution import best_so_far_on_grid
+from neurobody.analysis.search_comparison import search_summary
 from neurobody.body import ExternalBody
-from neurobody.experiments.evolution import (
-    EpisodeEvaluator,
-    EvolutionSettings,
-    EvolutionStudy,
-    _Layout,
-    _search_summary,
-    evolve,
-    load_exploration,
-)
-from neurobody.experiments.robots import Robot, pair_phases
+from neurobody.experiments.episodes import EpisodeEvaluator, SearchLayout
+from neurobody.experiments.evolution import EvolutionSettings, EvolutionStudy, evolve, load_exploration
+from neurobody.experiments.robot_registry import Robot, pair_phases
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 TAU = 0.05  # T = 0.41 s: an episode is a few hundred steps
@@ -128,7 +122,7 @@ def test_a_search_killed_after_a_generation_goes_on_from_its_log(tmp_path, monke
 
 @pytest.mark.parametrize("mode", ["open_loop", "closed_loop"])
 def test_candidates_in_one_batch_equal_one_by_one(mode):
-    layout = _Layout.of(6, mode, (-1.0, 3.0))
+    layout = SearchLayout.of(6, mode, (-1.0, 3.0))
     x = np.random.default_rng(1).uniform(-0.4, 0.9, (3, layout.dims))
     phases, weights = layout.phases(x), layout.reflex_weights(x)
     together = _toy(3, mode)(phases, weights)
@@ -141,7 +135,7 @@ def test_candidates_in_one_batch_equal_one_by_one(mode):
 
 
 def test_layout_maps_vectors_to_antiphase_pairs_and_homosynaptic_weights():
-    layout = _Layout.of(6, "closed_loop", (-1.0, 3.0))
+    layout = SearchLayout.of(6, "closed_loop", (-1.0, 3.0))
     assert layout.dims == 2 + 6
     x = np.array([[0.25, -0.5] + [0.5] * 6])
     phases = layout.phases(x)[0]
@@ -149,7 +143,7 @@ def test_layout_maps_vectors_to_antiphase_pairs_and_homosynaptic_weights():
     w = layout.reflex_weights(x)[0]
     assert torch.equal(w != 0, torch.arange(12).div(2, rounding_mode="floor") == torch.arange(6)[:, None])
     assert torch.all(w[w != 0] == 1.0)  # the middle of (-1, 3)
-    assert _Layout.of(6, "open_loop", (-1.0, 3.0)).reflex_weights(x[:, :2]) is None
+    assert SearchLayout.of(6, "open_loop", (-1.0, 3.0)).reflex_weights(x[:, :2]) is None
 
 
 def test_best_so_far_on_a_grid_holds_each_value_from_its_time_on():
@@ -161,9 +155,10 @@ def test_search_summary_counts_a_run_that_never_reached_as_later_than_any():
     t = np.array([10.0, 20.0, 30.0])
     best = [np.array([0.6, 0.9, 0.9]), np.array([0.1, 0.55, 0.6]), np.array([0.1, 0.2, 0.3])]
     gaits = [(0, (0.0, 0.0)), (0, (0.1, 0.0)), (0, (3.0, 3.0)), (1, (0.0, 0.1))]
-    out = _search_summary([t] * 3, best, gaits, [(0.0, 0.0), (0.05, 0.0), None], EvolutionSettings())
+    d = EvolutionSettings()
+    out = search_summary([t] * 3, best, gaits, [(0.0, 0.0), (0.05, 0.0), None], d.thresholds, d.gait_radius)
     assert out["best_E"] == [0.9, 0.6, 0.3] and out["best_E_median"] == 0.6
-    nothing = _search_summary([t] * 2, [best[0], np.full(3, -np.inf)], [], [None, None], EvolutionSettings())
+    nothing = search_summary([t] * 2, [best[0], np.full(3, -np.inf)], [], [None, None], d.thresholds, d.gait_radius)
     assert nothing["best_E"] == [0.9, None] and nothing["best_E_median"] == 0.45
     assert out["time_to_reach"]["0.5"] == {"times_s": [10.0, 20.0, None], "reached": 2, "median_s": 20.0}
     assert out["time_to_reach"]["0.8"] == {"times_s": [20.0, None, None], "reached": 1, "median_s": None}

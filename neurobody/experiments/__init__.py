@@ -7,10 +7,16 @@ loads from JSON. The recipes in ``recipes/`` are thin command lines around them.
 * :mod:`~neurobody.experiments.exploration` -- Figures 6-9, Figure 8's procedure and the claims'
   verdicts (:func:`exploration_study`);
 * :mod:`~neurobody.experiments.sweep` -- the paper's ambiguous readings side by side;
-* :mod:`~neurobody.experiments.robots` -- the MuJoCo robots' exploration, replay and video
-  (imports dm_control, so not imported here);
-* :mod:`~neurobody.experiments.evolution` -- a CMA-ES baseline on the robots against their
-  exploration at equal simulated time (imports the robots, so not imported here);
+* :mod:`~neurobody.experiments.robot_registry` -- the MuJoCo robots by name
+  (:func:`~neurobody.experiments.robot_registry.load_robot`), and
+  :mod:`~neurobody.experiments.robot_engine` -- the exploration engine the robot studies share
+  (checkpointed segments, exact replays, video);
+* :mod:`~neurobody.experiments.robots` -- the robots' exploration with and without learning
+  (Figures 11-16), :mod:`~neurobody.experiments.damage` -- re-adaptation after damage,
+  :mod:`~neurobody.experiments.evolution` -- a CMA-ES baseline against the exploration at equal
+  simulated time (its episodes: :mod:`~neurobody.experiments.episodes`),
+  :mod:`~neurobody.experiments.cheetah` -- dm_control's cheetah (these import dm_control, so
+  are not imported here);
 * :mod:`~neurobody.experiments.runs`, :mod:`~neurobody.experiments.results`,
   :mod:`~neurobody.experiments.cli` -- what they share.
 

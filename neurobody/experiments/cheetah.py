@@ -3,7 +3,7 @@ with and without reflex learning: the cheetah as an external body (:mod:`bodies.
 each of its six actuated joints driven by an antagonistic pair of the paper's muscles (12
 CPG-muscle units), the speed performance of eqs (24)-(25) on its forward velocity.
 
-The neural parameters are the robots' (:func:`~neurobody.experiments.robots.robot_config`: the
+The neural parameters are the robots' (:func:`~neurobody.experiments.robot_engine.robot_config`: the
 mass-spring's, on the time scale ``tau``). ``speed_scale = 0.1`` makes E = 1 at 10 m/s, the speed
 at which dm_control's ``run`` task gives its full reward. Half the batch learns (eqs 11-12), half
 does not; system ``b`` starts from CPG phases drawn with seed ``seed + b`` and a body reset from
@@ -23,22 +23,23 @@ from typing import Any
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; before mujoco is first imported
 
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 from torch import Tensor  # noqa: E402
 from torchrl.envs import DMControlEnv, SerialEnv  # noqa: E402
 
-from bodies.mujoco_body import write_video  # noqa: E402
 from bodies.torchrl_body import MuscleMap, TorchRLBody, dm_control_map  # noqa: E402
 
 from ..analysis.plotting_locomotion import plot_distance, plot_time_courses  # noqa: E402
+from ..analysis.plotting_robots import kind_columns  # noqa: E402
 from ..architectures import paper_circuit  # noqa: E402
 from ..body import HeldBody  # noqa: E402
 from ..simulator import Simulator  # noqa: E402
 from .results import Result, unsaved  # noqa: E402
-from .robots import robot_config  # noqa: E402
+from .robot_engine import learning_split, robot_config, save_video, seeded_phases  # noqa: E402
 
 __all__ = ["CheetahExploration", "CheetahSettings", "cheetah_exploration", "plot_cheetah_figures"]
 
+#: The cheetah's control step (s): dm_control's, one neural step of the paper's 0.01 s.
+CONTROL_STEP = 0.01
 RECORD = ("performance.E", "controller.mu", "controller.E_d", "body.com_pos", "body.com_vel")
 
 
@@ -147,34 +148,27 @@ def cheetah_exploration(settings: CheetahSettings, out: Path) -> CheetahExplorat
     system's replay rendered to ``out / "best_behaviour.mp4"``."""
     s, out = settings, Path(out)
     half = s.seeds // 2
-    learning = torch.tensor([0.0] * half + [1.0] * half, dtype=torch.float64)
-    phases = torch.stack(
-        [
-            math.pi * (2 * torch.rand(12, generator=torch.Generator().manual_seed(s.seed + b), dtype=torch.float64) - 1)
-            for b in range(s.seeds)
-        ]
-    )
+    learning = learning_split(s.seeds)
     muscle_map = dm_control_map(_cheetah())
+    phases = seeded_phases(s.seed, s.seeds, muscle_map.n_muscles)
     env = SerialEnv(s.seeds, _cheetah)
     env.set_seed(s.seed)
     started = time.perf_counter()
-    run, config = _run(TorchRLBody(env, muscle_map, control_dt=0.01), learning, phases, s, out / "run")
+    run, config = _run(TorchRLBody(env, muscle_map, control_dt=CONTROL_STEP), learning, phases, s, out / "run")
     wall = time.perf_counter() - started
     env.close()
     e = run.records["performance", "E"][..., 0]
     x = run.records["body", "com_pos"][..., 0]
     best = int(e.max(dim=1).values.argmax())
     video = render_error = deviation = None
-    frames: list[np.ndarray] = []
     if s.video:
         single = _cheetah()
         single.set_seed(_seeds(s.seed, s.seeds)[best])
         body = _Renderer(single, muscle_map, s.video_size, s.frame_every, s.duration - s.video_seconds)
         replay, _ = _run(body, learning[best : best + 1], phases[best : best + 1], s, None)
         deviation = float((replay.records["performance", "E"][0, :, 0] - e[best]).abs().max())
-        frames, render_error = body.frames, body.render_error
-        if frames:
-            video = write_video(out / "best_behaviour.mp4", frames, fps=1.0 / (0.01 * s.frame_every)).name
+        render_error = body.render_error
+        video = save_video(out / "best_behaviour.mp4", body.frames, CONTROL_STEP, s.frame_every)
     basic, learners = range(half), range(half, s.seeds)
     return CheetahExploration(
         simulated_time_s=float(run.t),
@@ -188,11 +182,11 @@ def cheetah_exploration(settings: CheetahSettings, out: Path) -> CheetahExplorat
         render_error=render_error,
         tau=s.tau,
         speed_scale=s.speed_scale,
-        control_step_s=0.01,
+        control_step_s=CONTROL_STEP,
         exploration_wall_s=wall,
         config=config.summary(),
         settings=asdict(s),
-        figures={"run": run, "columns": [("basic", basic), ("with reflex learning", learners)]},
+        figures={"run": run, "columns": kind_columns(s.seeds)},
     )
 
 

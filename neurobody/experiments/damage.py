@@ -1,9 +1,9 @@
 """Re-adaptation after damage on a MuJoCo robot (beyond the paper: the 2015 paper's future work,
 the experiment of its 2012 predecessor).
 
-One exploration of :mod:`~neurobody.experiments.robots` (half basic systems, half with reflex
+One exploration of :mod:`~neurobody.experiments.robot_engine` (half basic systems, half with reflex
 learning, each from its own seed) runs with a damage schedule on its body
-(:class:`~bodies.mujoco_body.MuscleDamage`): at :attr:`DamageSettings.time` the muscles of the
+(:class:`~bodies.mujoco.MuscleDamage`): at :attr:`DamageSettings.time` the muscles of the
 damaged joints keep :attr:`DamageSettings.factor` of their strength (0: the limb is paralysed,
 its joints passive). The system first discovers a gait; after the damage its performance drops,
 ``mu`` rises (eq 9) and the exploration resumes. For each system:
@@ -33,7 +33,6 @@ replays' E equal the exploration's, ``replay_max_abs_E_difference``);
 from __future__ import annotations
 
 import math
-import shutil
 import statistics
 import time
 from collections.abc import Sequence
@@ -45,27 +44,27 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from bodies.mujoco_body import MujocoBody, MuscleDamage, write_video
+from bodies.mujoco import MuscleDamage
 
 from ..analysis.locomotion import limb_phases
 from ..analysis.phase_space import circular_mean, wrap
 from ..analysis.plotting_damage import DamageTraces, plot_damage_limb_phases, plot_damage_time_courses
+from ..analysis.plotting_robots import kind_columns
+from ..analysis.robot_stats import Behaviour
 from ..blocks.constants import EPS_STABLE
 from .results import Result, unsaved
-from .robots import (
-    TRAIL_PERIODS,
-    Robot,
+from .robot_engine import (
     RobotSettings,
-    _Behaviour,
-    _explore,
-    _Frames,
-    _replay,
-    calibrate,
-    robot_config,
-    robot_parser,
-    robot_settings,
-    save_records,
+    close_exploration,
+    frames_to_render,
+    one_thread,
+    replay,
+    run_exploration,
+    save_video,
+    setup_exploration,
 )
+from .robot_registry import Robot
+from .robots import robot_parser, robot_settings
 from .runs import new_study, parse_resumable
 
 __all__ = ["DamageSettings", "DamageStudy", "SystemRecovery", "damage_main", "explore_damage", "plot_damage_figures"]
@@ -306,42 +305,31 @@ def explore_damage(robot: Robot, damage: DamageSettings, settings: RobotSettings
     s, out = settings, Path(out)
     if not damage.time + damage.baseline <= s.duration:
         raise ValueError(f"the run ({s.duration} s) must last the baseline ({damage.baseline} s) after the damage")
-    tau = s.tau if s.tau is not None else robot.tau
     started = time.perf_counter()
     # the intact body's hand-set gait sets the scale, whenever the damage comes
-    gait = None if s.speed_scale else calibrate(robot, tau, s.control_steps)
-    scale = s.speed_scale or 1.0 / gait["speed_m_per_s"]
+    setup = setup_exploration(robot, s)
+    config, scale = setup.config, setup.speed_scale
     s = replace(s, speed_scale=scale)
     schedule = damage.schedule()
     make = robot.make_body
     damaged = replace(robot, make_body=lambda batch: make(batch).set_damage(schedule))
     half = s.seeds // 2
-    learning = torch.tensor([0.0] * half + [1.0] * half, dtype=torch.float64)
-    config = robot_config(tau, speed_scale=scale, learning=learning)
     period = config.period
     hold = damage.hold if damage.hold is not None else 5 * period
-    context, records, checkpoints = _explore(damaged, s, config, out / "exploration" / "segments")
-    records = save_records(records, out / "exploration" / "records")
+    context, records, checkpoints = run_exploration(damaged, s, config, out)
     seeds = [s.seed + b for b in range(s.seeds)]
     systems, traces = analyse_recovery(records, robot, damage, period, hold, seeds)
 
     shown = _video_system(systems)
-    width, height = s.video_size
-    trail = max(1, round(TRAIL_PERIODS * period / (config.dt * s.control_steps)))
-    render = _Frames(width, height, s.frame_every, trail) if s.video else None
+    render = frames_to_render(s, config)
     t_end = float(records["time"][0, -1])
     replays = [
-        _replay(damaged, s, config, context, records, checkpoints, _Behaviour(shown, at, math.nan, None), render)
+        replay(damaged, s, config, context, records, checkpoints, Behaviour(shown, at, math.nan, None), render)
         for at in (damage.time, t_end)
     ]
-    body: MujocoBody = context["body"]
-    body.close()
-    shutil.rmtree(out / "exploration" / "segments")  # in the records now; kept only to resume
-    frames = [f for r in replays for f in r["frames"]]
-    video = None
-    if frames:
-        fps = 1.0 / (config.dt * s.control_steps * s.frame_every)
-        video = str(write_video(out / "before_after_damage.mp4", frames, fps=fps).name)
+    close_exploration(context, out)
+    frames = [f for r in replays for f in r.frames]
+    video = save_video(out / "before_after_damage.mp4", frames, config.dt * s.control_steps, s.frame_every)
     tag = f"{robot.name}: {', '.join(damage.joints)} at {damage.factor:g} strength from t = {damage.time:g} s"
     return DamageStudy(
         robot=robot.name,
@@ -355,19 +343,19 @@ def explore_damage(robot: Robot, damage: DamageSettings, settings: RobotSettings
             "all": recovery_statistics(systems),
         },
         speed_scale=scale,
-        hand_set_gait=gait,
-        tau=tau,
+        hand_set_gait=setup.gait,
+        tau=setup.tau,
         period_T_s=period,
         hold_s=hold,
         video=video,
         video_system=shown,
-        replay_max_abs_E_difference=max(r["deviation"] for r in replays),
-        render_error=replays[0]["render_error"],
-        exploration_wall_s=context["wall_s"],
+        replay_max_abs_E_difference=max(r.deviation for r in replays),
+        render_error=replays[0].render_error,
+        exploration_wall_s=context.wall_s,
         total_wall_s=time.perf_counter() - started,
         config=config.summary(),
         settings=asdict(s),
-        figures={"traces": traces, "half": half, "tag": tag, "shown": shown},
+        figures={"traces": traces, "tag": tag, "shown": shown},
     )
 
 
@@ -376,7 +364,7 @@ def plot_damage_figures(result: DamageStudy, out: Path) -> None:
     if result.figures is None:
         raise ValueError("a loaded DamageStudy holds no records: plot one computed in this process")
     f, out = result.figures, Path(out)
-    columns = [("basic", range(f["half"])), ("with reflex learning", range(f["half"], len(result.systems)))]
+    columns = kind_columns(len(result.systems))
     plot_damage_time_courses(f["traces"], columns, out / "damage_time_courses.png", title=f["tag"])
     plot_damage_limb_phases(f["traces"], columns, f["shown"], out / "damage_limb_phases.png", title=f["tag"])
 
@@ -412,8 +400,7 @@ def damage_main(
     except ValueError as err:
         p.error(str(err))
     new_study(out, args, resume)
-    # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
-    torch.set_num_threads(1)
+    one_thread()
     result = explore_damage(robot, damage, settings, out)
     plot_damage_figures(result, out)
     result.save(out / "summary.json")

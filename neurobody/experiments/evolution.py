@@ -3,12 +3,12 @@ architecture what the exploration (:mod:`neurobody.experiments.robots`) finds by
 two searches are compared at equal simulated time (Shim & Husbands 2015, section 5: the process
 "is akin to evolutionary search").
 
-What CMA-ES tunes (:data:`MODES`), for a robot whose muscles come in antagonistic pairs (muscles
-``2i`` and ``2i + 1``, each pair's extensor in antiphase with its flexor, as :func:`pair_phases`
-sets the hand-set gaits):
+What CMA-ES tunes (:data:`~neurobody.experiments.episodes.MODES`), for a robot whose muscles come
+in antagonistic pairs (muscles ``2i`` and ``2i + 1``, each pair's extensor in antiphase with its
+flexor, as :func:`~neurobody.experiments.robot_registry.pair_phases` sets the hand-set gaits):
 
 * ``"open_loop"``: the CPGs' phase offsets with the sensory loop cut (``hold_pattern = True``, the
-  mechanism of :func:`~neurobody.experiments.robots.calibrate`'s hand-set gait), so the pattern
+  mechanism of :func:`~neurobody.experiments.robot_engine.calibrate`'s hand-set gait), so the pattern
   is held for the whole episode: one phase per pair after the first (``pairs - 1`` numbers);
 * ``"closed_loop"``: the full architecture running (the CPGs entrained by their muscles, eq 4)
   with its initial CPG phases (the same ``pairs - 1`` numbers) and the reflex weights a designer
@@ -23,7 +23,7 @@ periods (the speed over a window, as the low-passed ``v_bar`` of eq 24 is once a
 settled), with the same ``speed_scale`` as the exploration, so E = 1 is the hand-set gait.
 
 Candidates are batch elements of one :class:`~neurobody.simulator.Simulator` run (one
-:class:`~bodies.mujoco_body.MujocoBody` batch): ``seeds`` independent CMA-ES runs share every
+:class:`~bodies.mujoco.MujocoBody` batch): ``seeds`` independent CMA-ES runs share every
 generation's batch (``seeds x population`` elements). A seed's budget counts every episode it ran;
 :func:`evolution_study` compares the best-so-far E against that simulated time with the
 exploration's, for each system over its own simulated time: the best E reached, the time to reach
@@ -51,32 +51,19 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDict
-from torch import Tensor
 
-from ..analysis.landscape_learning import initial_state_with_weights
-from ..analysis.locomotion import LimbVisit, limb_phases
-from ..analysis.phase_space import circular_mean, cluster_points
 from ..analysis.plotting_evolution import GaitPoints, SearchCurve, plot_search_comparison
-from ..architectures import paper_circuit
-from ..body import HeldBody
-from ..calibration import FreeParameter
-from ..simulator import Simulator
+from ..analysis.robot_stats import robot_visits
+from ..analysis.search_comparison import performance_in_visits, search_summary
+from .episodes import MODES, EpisodeEvaluator, Episodes, SearchLayout
 from .results import Result, unsaved
-from .robots import (
-    _COMPILE,
-    Robot,
-    RobotExploration,
-    RobotSettings,
-    _visits,
-    calibrate,
-    explore_robot,
-    robot_config,
-)
+from .robot_engine import STEPPING, RobotSettings, calibrated_scale, check_stepping, one_thread, robot_config
+from .robot_registry import Robot
+from .robots import RobotExploration, explore_robot
 from .runs import new_study, parse_resumable
 
 __all__ = [
-    "MODES",
-    "EpisodeEvaluator",
+    "GENERATIONS_LOG",
     "EvolutionSearch",
     "EvolutionSettings",
     "EvolutionStudy",
@@ -88,15 +75,8 @@ __all__ = [
     "plot_evolution_figure",
 ]
 
-#: What CMA-ES tunes (see the module docstring).
-MODES = ("open_loop", "closed_loop")
-#: Records of an episode (every ``every`` neural steps).
-EPISODE_KEYS = ("body.com_pos", "phase.phi")
 #: The file in a study's folder that keeps its CMA-ES generations, so that a killed study resumes.
 GENERATIONS_LOG = "cma_es_generations.npz"
-#: The CMA-ES coordinates of a phase are in periods (1 = 2 pi), so one step size fits phases and
-#: weights (a weight's coordinate is the unit interval of its range).
-_TURN = 2 * math.pi
 
 
 @dataclass(frozen=True)
@@ -122,7 +102,7 @@ class EvolutionSettings:
         control_steps: neural steps of 0.01 s per control step.
         every: record every this many neural steps (a multiple of control_steps).
         speed_scale: E per m/s (``None``: the exploration's, or 1 / the hand-set gait's speed).
-        stepping: the neural steps, as :class:`~neurobody.experiments.robots.RobotSettings`'.
+        stepping: the neural steps, as :class:`~neurobody.experiments.robot_engine.RobotSettings`'.
     """
 
     seeds: int = 8
@@ -146,8 +126,7 @@ class EvolutionSettings:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        if self.stepping not in _COMPILE:
-            raise ValueError(f"stepping must be one of {', '.join(_COMPILE)}, got {self.stepping!r}")
+        check_stepping(self.stepping)
         if self.seeds < 1:
             raise ValueError(f"seeds must be >= 1, got {self.seeds}")
         if self.population is not None and self.population < 2:
@@ -162,160 +141,6 @@ class EvolutionSettings:
             raise ValueError("every must be a multiple of control_steps")
 
 
-@dataclass(frozen=True)
-class Episodes:
-    """The evaluation of a batch of candidates: E ``[B]`` (eqs 24-25 over the episode's second
-    half) and the limb phase differences ``[B, L - 1]`` (their circular mean there, rad)."""
-
-    e: Tensor
-    limbs: Tensor
-
-
-class EpisodeEvaluator:
-    """Evaluates ``batch`` fixed controllers on ``robot`` for one episode each, as the elements of
-    one simulator run (the body and the simulator are built once; every call resets the body).
-
-    Args:
-        robot: the robot.
-        batch: candidates per call.
-        mode: one of :data:`MODES`.
-        tau: the CPG time constant (s).
-        speed_scale: E per m/s.
-        periods: the episode's length in CPG periods.
-        control_steps, every, stepping: as :class:`EvolutionSettings`'.
-    """
-
-    def __init__(
-        self,
-        robot: Robot,
-        batch: int,
-        mode: str,
-        tau: float,
-        speed_scale: float,
-        periods: float,
-        control_steps: int = 2,
-        every: int = 10,
-        stepping: str = "fused",
-    ) -> None:
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-        self.robot, self.batch, self.mode = robot, int(batch), mode
-        self.body = robot.make_body(self.batch)
-        if self.body.n_muscles % 2:
-            raise ValueError(f"{robot.name}: the muscles must come in antagonistic pairs, got {self.body.n_muscles}")
-        self.n = self.body.n_muscles
-        self.config = robot_config(
-            tau, fixed_mu=0.0, learning=0.0, hold_pattern=mode == "open_loop", speed_scale=speed_scale
-        )
-        self.speed_scale = float(speed_scale)
-        interval = self.config.dt * every
-        self.duration = round(periods * self.config.period / interval) * interval
-        if self.duration <= 0:
-            raise ValueError(f"an episode of {periods} periods is shorter than one record interval")
-        # whole periods, so that the sway within a stroke does not bias the speed
-        window = math.floor(periods / 2) * self.config.period if periods >= 2 else self.duration / 2
-        self.window = max(1, round(window / interval)) * interval
-        circuit = self._circuit(torch.zeros(self.batch, self.n, dtype=torch.float64))
-        self.sim = Simulator(
-            circuit,
-            self.config.dt,
-            record=EPISODE_KEYS,
-            every=every,
-            control_steps=control_steps,
-            body=self.body,
-            compile=_COMPILE[stepping],
-            progress=False,
-        )
-
-    def _circuit(self, phases: Tensor):
-        return paper_circuit(HeldBody.like(self.body), self.config, initial_phase=phases)
-
-    def __call__(self, phases: Tensor, weights: Tensor | None = None) -> Episodes:
-        """E and limb phases of the controllers with CPG phases ``phases [B, n]`` (rad) and, in
-        the closed loop, reflex weights ``weights [B, n, 2n]`` (``None``: the homosynaptic ones)."""
-        phases = torch.as_tensor(phases, dtype=torch.float64)
-        if phases.shape != (self.batch, self.n):
-            raise ValueError(f"phases must be [{self.batch}, {self.n}], got {tuple(phases.shape)}")
-        if weights is not None and self.mode == "open_loop":
-            raise ValueError("the open loop cuts the sensory loop: reflex weights are not tuned there")
-        self.body.reset()
-        circuit = self._circuit(phases)
-        state = circuit.initial_state(self.batch) if weights is None else initial_state_with_weights(circuit, weights)
-        run = self.sim.run(state, self.duration, progress=False)
-        t = run.records["time"][0]
-        late = t >= t[-1] - self.window - 1e-9
-        com = run.records["body", "com_pos"][:, late, :2]
-        span = float(t[late][-1] - t[late][0])
-        e = self.speed_scale * torch.linalg.vector_norm(com[:, -1] - com[:, 0], dim=-1) / span
-        limbs = circular_mean(limb_phases(run.records["phase", "phi"][:, late], self.robot.limb_muscles), dim=1)
-        return Episodes(e=e, limbs=limbs)
-
-    def close(self) -> None:
-        self.body.close()
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """How a CMA-ES vector maps to a controller: ``pairs - 1`` relative pair phases (in periods)
-    and, in the closed loop, each pair's Ia and II weights (the unit interval of their range)."""
-
-    pairs: int
-    mode: str
-    weights: tuple[FreeParameter, ...]
-
-    @classmethod
-    def of(cls, n_muscles: int, mode: str, weight_range: tuple[float, float]) -> _Layout:
-        pairs = n_muscles // 2
-        names = [f"pair {i} {kind}" for i in range(pairs) for kind in ("Ia", "II")] if mode == "closed_loop" else []
-        low, high = weight_range
-        return cls(pairs, mode, tuple(FreeParameter(k, low, high, start=min(max(1.0, low), high)) for k in names))
-
-    @property
-    def dims(self) -> int:
-        return self.pairs - 1 + len(self.weights)
-
-    def start(self, generator: np.random.Generator) -> np.ndarray:
-        """A run's start: random phases (as the exploration's random initial phases), the
-        weights at their start (the basic system's)."""
-        unit = [(p.initial - p.low) / (p.high - p.low) for p in self.weights]
-        return np.concatenate([generator.uniform(-0.5, 0.5, self.pairs - 1), unit])
-
-    def bounds(self) -> np.ndarray:
-        phases = np.tile([-np.inf, np.inf], (self.pairs - 1, 1))
-        return np.vstack([phases, np.tile([0.0, 1.0], (len(self.weights), 1))])
-
-    def phases(self, x: np.ndarray) -> Tensor:
-        """CPG phases ``[P, n]``: pair 0 at 0, pair i at ``2 pi x_i``, each extensor in antiphase."""
-        pair = np.concatenate([np.zeros((len(x), 1)), _TURN * x[:, : self.pairs - 1]], axis=1)
-        flexor = torch.as_tensor(pair, dtype=torch.float64)
-        return torch.stack([flexor, flexor + math.pi], dim=-1).reshape(len(x), 2 * self.pairs)
-
-    def reflex_weights(self, x: np.ndarray) -> Tensor | None:
-        """Reflex weights ``[P, n, 2n]``: muscle m's own Ia (afferent 2m) and II (2m + 1) weights
-        of its pair, every other weight 0 (eq 17's homosynaptic layout, section 4.2)."""
-        if not self.weights:
-            return None
-        low = np.array([p.low for p in self.weights])
-        high = np.array([p.high for p in self.weights])
-        gains = torch.as_tensor(low + np.clip(x[:, self.pairs - 1 :], 0, 1) * (high - low), dtype=torch.float64)
-        n = 2 * self.pairs
-        w = torch.zeros(len(x), n, 2 * n, dtype=torch.float64)
-        for m in range(n):
-            w[:, m, 2 * m] = gains[:, 2 * (m // 2)]
-            w[:, m, 2 * m + 1] = gains[:, 2 * (m // 2) + 1]
-        return w
-
-    def describe(self, x: np.ndarray) -> dict[str, Any]:
-        """A candidate in words: its pair phases (rad, wrapped) and weights by name."""
-        phases = self.phases(x[None])[0, ::2]
-        out: dict[str, Any] = {"pair_phases_rad": [float(math.remainder(p, _TURN)) for p in phases]}
-        w = self.reflex_weights(x[None])
-        if w is not None:
-            gains = [float(w[0, 2 * i, 4 * i + k]) for i in range(self.pairs) for k in (0, 1)]
-            out["reflex_weights"] = dict(zip((p.name for p in self.weights), gains, strict=True))
-        return out
-
-
 @dataclass
 class EvolutionSearch:
     """Every episode of :func:`evolve`, in the order each run asked for its candidates.
@@ -326,7 +151,7 @@ class EvolutionSearch:
         vectors: their CMA-ES vectors ``[S, G * P, d]``.
         episode_s: an episode's simulated seconds.
         population: candidates per generation ``P``; ``generations`` ``G``.
-        best: each run's best candidate in words (:meth:`_Layout.describe`) with its E.
+        best: each run's best candidate in words (:meth:`SearchLayout.describe`) with its E.
         verified_e: each run's best candidate measured again over ``verify_periods`` periods.
         wall_s: wall-clock seconds of the search.
     """
@@ -347,7 +172,7 @@ class EvolutionSearch:
         return self.episode_s * np.arange(1, self.e.shape[1] + 1)
 
 
-def _cma(layout: _Layout, settings: EvolutionSettings, run: int):
+def _cma(layout: SearchLayout, settings: EvolutionSettings, run: int):
     from cmaes import CMA
 
     start = layout.start(np.random.default_rng(settings.seed + run))
@@ -378,9 +203,9 @@ def evolve(
     """
     s = settings
     started = time.perf_counter()
-    tau = s.tau if s.tau is not None else robot.tau
+    tau = robot.time_constant(s.tau)
     n = len(robot.gait_phases)
-    layout = _Layout.of(n, s.mode, s.weight_range)
+    layout = SearchLayout.of(n, s.mode, s.weight_range)
     if layout.pairs < 2:
         raise ValueError(f"{robot.name}: CMA-ES needs at least two muscle pairs, got {layout.pairs}")
     runs = [_cma(layout, s, r) for r in range(s.seeds)]
@@ -475,69 +300,6 @@ def load_exploration(folder: str | Path) -> ExplorationSide:
     return ExplorationSide(folder, RobotExploration.load(summary), TensorDict.load_memmap(str(records)))
 
 
-def _exploration_e(side: ExplorationSide, visits: list[list[LimbVisit]] | None) -> tuple[np.ndarray, np.ndarray]:
-    """Each system's performance at its sample times ``[B, T]``, only inside its ``visits`` (else
-    everywhere; elsewhere -inf), and the times ``[T]``."""
-    r = side.records
-    e = r["performance", "E"][..., 0].numpy().copy()
-    if visits is not None:
-        keep = np.zeros_like(e, dtype=bool)
-        for v in (v for vs in visits for v in vs):
-            keep[v.system, v.start_index : v.stop_index] = True
-        e[~keep] = -np.inf
-    return e, r["time"][0].numpy()
-
-
-# -- the comparison --------------------------------------------------------------------------------
-def _first_reach(times: np.ndarray, values: np.ndarray, threshold: float) -> float | None:
-    hit = np.flatnonzero(values >= threshold)
-    return float(times[hit[0]]) if len(hit) else None
-
-
-def _gait_count(points: Sequence[Sequence[float]], radius: float) -> tuple[int, list[dict]]:
-    if not len(points):
-        return 0, []
-    clusters = cluster_points(torch.as_tensor(np.asarray(points), dtype=torch.float64), radius)
-    return len(clusters), [{"center": c["center"], "count": c["count"]} for c in clusters]
-
-
-def _search_summary(
-    per_run_times: list[np.ndarray],
-    per_run_values: list[np.ndarray],
-    gaits: list[tuple[int, Sequence[float]]],
-    best_gaits: list[Sequence[float] | None],
-    settings: EvolutionSettings,
-) -> dict[str, Any]:
-    """The best E, the time to reach each threshold, and the gaits of one search's runs: those at
-    or above ``settings.good`` (``gaits``: run, limb phases) and each run's best one."""
-    runs = len(best_gaits)
-    best = [float(np.max(v)) if len(v) and np.isfinite(np.max(v)) else None for v in per_run_values]
-    reach = {}
-    for th in settings.thresholds:
-        times = [_first_reach(t, v, th) for t, v in zip(per_run_times, per_run_values, strict=True)]
-        # the median over all runs, a run that never reached counting as later than any
-        median = float(np.median([math.inf if x is None else x for x in times]))
-        reach[f"{th:g}"] = {
-            "times_s": times,
-            "reached": sum(x is not None for x in times),
-            "median_s": median if math.isfinite(median) else None,
-        }
-    count, clusters = _gait_count([p for _, p in gaits], settings.gait_radius)
-    per_run = [_gait_count([p for r, p in gaits if r == k], settings.gait_radius)[0] for k in range(runs)]
-    # a run that measured nothing (an exploring system without a stable visit) reached E = 0
-    reached = [0.0 if b is None else b for b in best]
-    distinct_best, best_clusters = _gait_count([g for g in best_gaits if g is not None], settings.gait_radius)
-    return {
-        "runs": runs,
-        "best_E": best,
-        "best_E_median": float(np.median(reached)),
-        "best_E_max": max(reached),
-        "time_to_reach": reach,
-        "gaits": {"distinct": count, "per_run": per_run, "candidates": len(gaits), "clusters": clusters},
-        "best_gaits": {"distinct": distinct_best, "clusters": best_clusters},
-    }
-
-
 @dataclass
 class EvolutionStudy(Result):
     """The CMA-ES baseline against the exploration (``summary.json`` of the evolve recipes).
@@ -591,7 +353,7 @@ def evolution_study(
         settings: the CMA-ES sizes.
         out: the output folder (an exploration run here goes to ``out / "exploration"``).
         exploration: a robot exploration's output folder to load, or the
-            :class:`~neurobody.experiments.robots.RobotSettings` of one to run first (its tau,
+            :class:`~neurobody.experiments.robot_engine.RobotSettings` of one to run first (its tau,
             control steps and speed scale are the CMA-ES's then).
         progress: print each generation.
 
@@ -602,8 +364,8 @@ def evolution_study(
     s, out = settings, Path(out)
     exploration_wall = None
     if isinstance(exploration, RobotSettings) and not (out / "exploration" / "summary.json").is_file():
-        tau = s.tau if s.tau is not None else robot.tau
-        scale = s.speed_scale or 1.0 / calibrate(robot, tau, s.control_steps)["speed_m_per_s"]
+        tau = robot.time_constant(s.tau)
+        scale, _ = calibrated_scale(robot, tau, s.control_steps, s.speed_scale)
         started = time.perf_counter()
         folder = out / "exploration"
         ran = explore_robot(
@@ -640,16 +402,23 @@ def evolution_study(
     cma_best = [np.maximum.accumulate(np.nan_to_num(v, nan=-np.inf)) for v in search.e]
     cma_gaits = [(r, tuple(search.limbs[r, k])) for r in range(runs) for k in np.flatnonzero(search.e[r] >= s.good)]
     top = np.nanargmax(search.e, axis=1)
-    cma = _search_summary(cma_times, cma_best, cma_gaits, [tuple(search.limbs[r, top[r]]) for r in range(runs)], s)
+    cma = search_summary(
+        cma_times,
+        cma_best,
+        cma_gaits,
+        [tuple(search.limbs[r, top[r]]) for r in range(runs)],
+        s.thresholds,
+        s.gait_radius,
+    )
 
     # the stays Figures 11-12 count: mu < 0.001 for at least one period
-    visits = _visits(robot, side.records, ex.period_T_s)
+    visits = robot_visits(side.records, robot.limb_muscles, ex.period_T_s)
     found = [(v.system, v.phi, v.max_e) for vs in visits for v in vs]
     gaits = [g for g in found if g[2] >= s.good]
     kinds: dict[str, dict[str, Any]] = {}
     curves_of: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for in_visits in (True, False):
-        e, t = _exploration_e(side, visits if in_visits else None)
+        e, t = performance_in_visits(side.records, visits if in_visits else None)
         for kind in ("basic", "learning"):
             members = side.members(kind)
             best = [np.maximum.accumulate(e[b]) for b in members]
@@ -657,7 +426,7 @@ def evolution_study(
             tops = [max(visits[b], key=lambda v: v.max_e, default=None) for b in members]
             top_gaits = [None if v is None else v.phi for v in tops]
             key = kind if in_visits else f"{kind}_any_time"
-            kinds[key] = _search_summary([t] * len(members), best, mine, top_gaits, s)
+            kinds[key] = search_summary([t] * len(members), best, mine, top_gaits, s.thresholds, s.gait_radius)
             curves_of[key] = (t, np.stack(best))
     figures = {
         "robot": robot.name,
@@ -679,7 +448,7 @@ def evolution_study(
         episodes_per_run=int(search.e.shape[1]),
         population=search.population,
         generations=search.generations,
-        dims=_Layout.of(len(robot.gait_phases), s.mode, s.weight_range).dims,
+        dims=SearchLayout.of(len(robot.gait_phases), s.mode, s.weight_range).dims,
         speed_scale=scale,
         tau=ex.tau,
         period_T_s=ex.period_T_s,
@@ -743,7 +512,7 @@ def _parse(
     p.add_argument("--gait-radius", type=float, default=d.gait_radius, help="gaits closer than this (rad) are one")
     p.add_argument("--verify-periods", type=float, default=d.verify_periods, help="re-measure each run's best")
     p.add_argument("--speed-scale", type=float, default=None, help="E per m/s (default: the exploration's)")
-    p.add_argument("--stepping", choices=list(_COMPILE), default=d.stepping, help="the neural steps (robots')")
+    p.add_argument("--stepping", choices=list(STEPPING), default=d.stepping, help="the neural steps (robots')")
     g = p.add_argument_group("the exploration: loaded from --exploration, else run first into OUT/exploration")
     g.add_argument("--exploration", type=Path, default=None, help="a robot exploration's output folder to load")
     g.add_argument("--exploration-seeds", type=int, default=16, help="systems: half basic, half learning")
@@ -794,8 +563,7 @@ def evolution_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | N
     args, resume, settings, exploration = _parse(robot, argv, doc or __doc__)
     out = args.out
     new_study(out, args, resume)
-    # one intra-op thread: torch's OpenMP workers otherwise spin against MuJoCo's batch threads
-    torch.set_num_threads(1)
+    one_thread()
     result = evolution_study(robot, settings, out, exploration)
     plot_evolution_figure(result, out / "evolution.png")
     result.save(out / "summary.json")
