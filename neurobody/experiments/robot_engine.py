@@ -307,7 +307,7 @@ class Tracer(ExternalBody):
                 self.index,
                 r.width,
                 r.height,
-                self.robot.camera,
+                camera=self.robot.camera,
                 trails=[recent[:, s] for s in range(recent.shape[1])],
                 trail_colours=trail_colours(recent.shape[1]),
                 effects=False,
