@@ -13,6 +13,7 @@ import torch
 from neurobody.experiments.parallel import (
     Workers,
     loopback_address,
+    loopback_only,
     map_batches,
     ray_available,
     ray_session,
@@ -87,6 +88,15 @@ def test_loopback_addresses():
     assert loopback_address(None) and loopback_address("127.0.0.1:6379") and loopback_address("localhost:1")
     assert loopback_address("[::1]:6379") and loopback_address("ray://127.0.0.2:10001")
     assert not loopback_address("10.0.0.5:6379") and not loopback_address("head.example:6379")
+
+
+@pytest.mark.skipif(not ray_available(), reason="Ray is not installed (the ray extra)")
+def test_a_ray_without_its_loopback_switch_is_refused(monkeypatch):
+    from ray._private import ray_constants
+
+    monkeypatch.delattr(ray_constants, "ENABLE_RAY_CLUSTER")
+    with pytest.raises(RuntimeError, match="cannot be kept on the loopback interface"), loopback_only():
+        pass
 
 
 @pytest.mark.slow

@@ -116,8 +116,16 @@ def loopback_only() -> Iterator[None]:
     """Inside the block, a Ray started or joined from this process stays on the loopback
     interface: its servers, workers and this driver bind 127.0.0.1 only (e.g. a cluster of
     several nodes on one machine, ``ray.cluster_utils.Cluster``, started inside it)."""
+    import ray
     from ray._private import ray_constants
 
+    if not hasattr(ray_constants, "ENABLE_RAY_CLUSTER"):
+        # refuse rather than start a Ray that may listen on the network
+        raise RuntimeError(
+            f"Ray {ray.__version__} has no {_RAY_CLUSTER_SWITCH} switch, so a local Ray cannot be kept on the"
+            " loopback interface: install the Ray of constraints.txt, or start a cluster yourself and pass its"
+            " address (--ray-address)"
+        )
     before_env, before = os.environ.get(_RAY_CLUSTER_SWITCH), ray_constants.ENABLE_RAY_CLUSTER
     os.environ[_RAY_CLUSTER_SWITCH] = "0"
     # read at import: set for this process too, where ray was imported before
