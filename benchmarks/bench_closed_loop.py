@@ -131,11 +131,12 @@ def profile(loop: ClosedLoop, duration: float) -> str:
     out = io.StringIO()
     stats = pstats.Stats(prof, stream=out).sort_stats("tottime")
     stats.print_stats(10)
-    cumulative = {(Path(k[0]).name, k[2]): v[3] for k, v in stats.stats.items()}
+    # keyed by folder and file: bodies/mujoco/body.py and neurobody/body.py both define advance
+    cumulative = {("/".join(Path(k[0]).parts[-2:]), k[2]): v[3] for k, v in stats.stats.items()}
     parts = {
-        "fused loop with the physics": cumulative.get(("simulator.py", "_coupled_chunk"), 0.0),
-        "physics (MujocoBody.advance)": cumulative.get(("mujoco_body.py", "advance"), 0.0),
-        "neural (Simulator._chunk)": cumulative.get(("simulator.py", "_chunk"), 0.0),
+        "fused loop with the physics": cumulative.get(("neurobody/simulator.py", "_coupled_chunk"), 0.0),
+        "physics (MujocoBody.advance)": cumulative.get(("mujoco/body.py", "advance"), 0.0),
+        "neural (Simulator._chunk)": cumulative.get(("neurobody/simulator.py", "_chunk"), 0.0),
     }
     total = stats.total_tt
     listed = ", ".join(f"{k} {v:.2f} s" for k, v in parts.items() if v)

@@ -3,7 +3,7 @@
 A spherical torso carries four legs; each leg hangs from a horizontal hip joint (a hinge about the
 vertical axis: the leg swings fore and aft) and a vertical hip joint below it (a hinge about the
 horizontal axis across the leg: the leg lifts sideways and up), each driven by an antagonistic
-muscle pair, 8 joints and 16 muscles (:class:`~bodies.mujoco_body.MujocoBody`). It stands on a
+muscle pair, 8 joints and 16 muscles (:class:`~bodies.mujoco.MujocoBody`). It stands on a
 flat floor with friction; the Ib signal is the muscle tension (eq 4, "muscle force sensors").
 
 Default dimensions (parameters of :func:`simple_quadruped`; the paper's are in its supplementary
@@ -19,13 +19,10 @@ collide with the floor only. Legs are named ``front_left``, ``front_right``, ``b
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control first imports mujoco
+from dm_control import mjcf
 
-from dm_control import mjcf  # noqa: E402
-
-from .mujoco_body import MujocoBody, MuscleMap, add_checker_floor  # noqa: E402
+from .mujoco import MujocoBody, MuscleMap, add_checker_floor
 
 __all__ = ["LEGS", "simple_quadruped", "quadruped_muscles", "quadruped_body"]
 

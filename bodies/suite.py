@@ -10,17 +10,13 @@ tie the body to the world, are skipped).
 
 from __future__ import annotations
 
-import os
+import importlib
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control first imports mujoco
+import mujoco
+from dm_control import mjcf
+from dm_control.suite import common
 
-import importlib  # noqa: E402
-
-import mujoco  # noqa: E402
-from dm_control import mjcf  # noqa: E402
-from dm_control.suite import common  # noqa: E402
-
-from .mujoco_body import MujocoBody, MuscleMap, MuscleSpec  # noqa: E402
+from .mujoco import MujocoBody, MuscleMap, MuscleSpec
 
 __all__ = ["SUITE_STIFFNESS_SCALE", "suite_xml", "suite_model", "suite_body"]
 

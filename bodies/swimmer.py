@@ -1,7 +1,7 @@
 """The paper's three-fin swimmer (Shim & Husbands 2015, section 4.5.1, Figures 10 and 13-15), in MuJoCo.
 
 A central disc carries ``n_arms`` arms at equal angles, each on a hinge (z axis) driven by an
-antagonistic pair of torsional muscles (:class:`~bodies.mujoco_body.MujocoBody`); each arm ends in
+antagonistic pair of torsional muscles (:class:`~bodies.mujoco.MujocoBody`); each arm ends in
 a thin rigid fin plate on a passive hinge with a torsional spring and damper ("a non-linear damped
 torsional spring": here MuJoCo's linear spring plus the fluid's quadratic forces). Root joints
 (slide x, slide y, hinge z) keep the motion in the x-y plane ("effectively 2D dynamics"). The
@@ -17,13 +17,10 @@ density of water (1000 kg/m^3), 0.27 kg in all.
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control first imports mujoco
+from dm_control import mjcf
 
-from dm_control import mjcf  # noqa: E402
-
-from .mujoco_body import MujocoBody, MuscleMap, MuscleSpec, add_checker_floor  # noqa: E402
+from .mujoco import MujocoBody, MuscleMap, MuscleSpec, add_checker_floor
 
 __all__ = ["FIN_IB_SIGN", "three_fin_swimmer", "swimmer_muscles", "swimmer_body"]
 
@@ -124,7 +121,7 @@ def swimmer_muscles(
 
     ``rest_angle`` (rad) is also the largest arm swing the pair can hold (Figure 10's caption);
     ``stiffness_scale`` is in N m / rad per unit stiffness, ``damping`` in N m s / rad;
-    ``fin_ib_sign`` is the pairs' :attr:`~bodies.mujoco_body.MuscleSpec.ib_joint_sign` (see
+    ``fin_ib_sign`` is the pairs' :attr:`~bodies.mujoco.MuscleSpec.ib_joint_sign` (see
     :data:`FIN_IB_SIGN`).
     """
     return MuscleMap(

@@ -9,20 +9,18 @@ import math
 import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before mujoco is first imported
+import mujoco
+import pytest
+import torch
 
-import mujoco  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-
-from bodies.mujoco_body import BodyUnstableError, MujocoBody  # noqa: E402
-from bodies.swimmer import swimmer_body  # noqa: E402
-from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
-from neurobody.blocks.constants import PERIOD  # noqa: E402
-from neurobody.body import ExternalBody, HeldBody  # noqa: E402
-from neurobody.experiments.robots import RobotExploration  # noqa: E402
-from neurobody.recording import Run  # noqa: E402
-from neurobody.simulator import Simulator  # noqa: E402
+from bodies.mujoco import BodyUnstableError, MujocoBody
+from bodies.swimmer import swimmer_body
+from neurobody.architectures import PaperConfig, paper_circuit
+from neurobody.blocks.constants import PERIOD
+from neurobody.body import ExternalBody, HeldBody
+from neurobody.experiments.robots import RobotExploration
+from neurobody.recording import Run
+from neurobody.simulator import Simulator
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 TAU = 0.2

@@ -1,4 +1,4 @@
-"""Damage to a MuJoCo body mid-run (:class:`~bodies.mujoco_body.MuscleDamage`) and the
+"""Damage to a MuJoCo body mid-run (:class:`~bodies.mujoco.MuscleDamage`) and the
 re-adaptation study around it (:mod:`neurobody.experiments.damage`): the schedule changes the body
 at its time and only then, on either backend and through the closed loop; a restored state brings
 the gains of its time back; bad input fails clearly; the recovery statistics; the recipes end to end."""
@@ -8,22 +8,19 @@ from __future__ import annotations
 import importlib
 import json
 import math
-import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before mujoco is first imported
+import numpy as np
+import pytest
+import torch
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-
-from bodies.mujoco_body import MuscleDamage, MuscleMapError  # noqa: E402
-from bodies.quadruped import quadruped_body  # noqa: E402
-from bodies.swimmer import swimmer_body  # noqa: E402
-from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
-from neurobody.blocks.constants import PERIOD  # noqa: E402
-from neurobody.body import HeldBody  # noqa: E402
-from neurobody.experiments.damage import (  # noqa: E402
+from bodies.mujoco import MuscleDamage, MuscleMapError
+from bodies.quadruped import quadruped_body
+from bodies.swimmer import swimmer_body
+from neurobody.architectures import PaperConfig, paper_circuit
+from neurobody.blocks.constants import PERIOD
+from neurobody.body import HeldBody
+from neurobody.experiments.damage import (
     DamageSettings,
     DamageStudy,
     SystemRecovery,
@@ -32,7 +29,7 @@ from neurobody.experiments.damage import (  # noqa: E402
     recovery_statistics,
     recovery_time,
 )
-from neurobody.simulator import Simulator  # noqa: E402
+from neurobody.simulator import Simulator
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 LEG = ("hip_h_front_left", "hip_v_front_left")

@@ -7,20 +7,17 @@ backend observes as the NumPy code of the other backends does."""
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
+import pytest
+import torch
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-
-from bodies.mujoco_body import BodyUnstableError, MujocoBody, MuscleDamage  # noqa: E402
-from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
-from neurobody.blocks.constants import PERIOD  # noqa: E402
-from neurobody.body import ExternalBody, HeldBody  # noqa: E402
-from neurobody.recording import Run  # noqa: E402
-from neurobody.simulator import Simulator  # noqa: E402
+from bodies.mujoco import BodyUnstableError, MujocoBody, MuscleDamage
+from neurobody.architectures import PaperConfig, paper_circuit
+from neurobody.blocks.constants import PERIOD
+from neurobody.body import ExternalBody, HeldBody
+from neurobody.recording import Run
+from neurobody.simulator import Simulator
 
 TAU = 0.2
 KEYS = ["performance.E", "controller.mu", "cpg.x", "body.length", "body.com_pos", "plasticity.weights"]

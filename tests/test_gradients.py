@@ -6,21 +6,17 @@ differentiable."""
 
 from __future__ import annotations
 
-import os
+import pytest
+import torch
+from torch import nn
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import pytest  # noqa: E402
-import torch  # noqa: E402
-from torch import nn  # noqa: E402
-
-from neurobody import Block, Circuit, Port  # noqa: E402
-from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
-from neurobody.body import HeldBody  # noqa: E402
-from neurobody.experiments.massspring import massspring_circuit  # noqa: E402
-from neurobody.simulator import Simulator  # noqa: E402
-from tests.helpers import CrossingCounter  # noqa: E402
-from tests.test_fused_cosim import arm  # noqa: E402
+from neurobody import Block, Circuit, Port
+from neurobody.architectures import PaperConfig, paper_circuit
+from neurobody.body import HeldBody
+from neurobody.experiments.massspring import massspring_circuit
+from neurobody.simulator import Simulator
+from tests.helpers import CrossingCounter
+from tests.test_fused_cosim import arm
 
 
 class Spring(Block):

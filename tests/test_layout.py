@@ -54,7 +54,7 @@ def test_core_imports_neither_bodies_nor_analysis():
 
 
 def test_bodies_know_no_architecture():
-    for path in (ROOT / "bodies").glob("*.py"):
+    for path in (ROOT / "bodies").rglob("*.py"):
         bad = sorted(
             m for m in imported_modules(path) if m.startswith(("neurobody.architectures", "neurobody.experiments"))
         )

@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before mujoco is first imported
+import mujoco
+import numpy as np
+import pytest
+import torch
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-
-from bodies.mujoco_body import (  # noqa: E402
+from bodies.mujoco import (
     BodyUnstableError,
     MJCFError,
     MujocoBody,
@@ -20,10 +17,10 @@ from bodies.mujoco_body import (  # noqa: E402
     MuscleSpec,
     write_video,
 )
-from bodies.quadruped import LEGS, quadruped_body  # noqa: E402
-from bodies.suite import suite_body  # noqa: E402
-from bodies.swimmer import swimmer_body  # noqa: E402
-from neurobody.body import BODY_OUTPUTS  # noqa: E402
+from bodies.quadruped import LEGS, quadruped_body
+from bodies.suite import suite_body
+from bodies.swimmer import swimmer_body
+from neurobody.body import BODY_OUTPUTS
 
 CONTROL_DT = 0.02
 

@@ -6,21 +6,18 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before mujoco is first imported
+import numpy as np
+import pytest
+import torch
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-
-from bodies.swimmer import swimmer_body  # noqa: E402
-from neurobody.analysis.bootstrap import bootstrap_interval, bootstrap_sums, compare_groups  # noqa: E402
-from neurobody.analysis.locomotion import LimbVisit, seed_statistics, stall_diagnosis  # noqa: E402
-from neurobody.architectures import PaperConfig, paper_circuit  # noqa: E402
-from neurobody.blocks import SpeedPerformance  # noqa: E402
-from neurobody.body import HeldBody  # noqa: E402
+from bodies.swimmer import swimmer_body
+from neurobody.analysis.bootstrap import bootstrap_interval, bootstrap_sums, compare_groups
+from neurobody.analysis.locomotion import LimbVisit, seed_statistics, stall_diagnosis
+from neurobody.architectures import PaperConfig, paper_circuit
+from neurobody.blocks import SpeedPerformance
+from neurobody.body import HeldBody
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 F64 = torch.float64

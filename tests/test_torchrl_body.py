@@ -4,20 +4,17 @@ paper's circuit, a batch equal to single runs, the declared muscle map, bad inpu
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs import DMControlEnv, SerialEnv
 
-import pytest  # noqa: E402
-import torch  # noqa: E402
-from tensordict import TensorDict  # noqa: E402
-from torchrl.envs import DMControlEnv, SerialEnv  # noqa: E402
-
-from bodies.torchrl_body import JointSignals, MuscleMap, TorchRLBody, dm_control_map  # noqa: E402
-from neurobody.architectures import paper_circuit  # noqa: E402
-from neurobody.body import HeldBody  # noqa: E402
-from neurobody.experiments.robots import robot_config  # noqa: E402
-from neurobody.simulator import Simulator  # noqa: E402
+from bodies.torchrl_body import JointSignals, MuscleMap, TorchRLBody, dm_control_map
+from neurobody.architectures import paper_circuit
+from neurobody.body import HeldBody
+from neurobody.experiments.robot_engine import robot_config
+from neurobody.simulator import Simulator
 
 KEYS = ["performance.E", "controller.mu", "cpg.x", "body.length", "body.ib", "body.com_vel", "body.com_pos"]
 

@@ -1,11 +1,11 @@
-"""A muscle body's physics and sensing in C, for :class:`~bodies.mujoco_body.MujocoBody`'s
+"""A muscle body's physics and sensing in C, for :class:`~bodies.mujoco.MujocoBody`'s
 ``"native"`` backend and the fused co-simulation (:class:`~neurobody.body.CompiledBody`).
 
 The backend keeps one ``MjData`` per copy (as the ``"loop"`` backend) and does in C what the
 body does between two control steps: read the muscle lengths, velocities, the Ib signal and the
-centre of mass (:meth:`MujocoBody.observe`), set ``ctrl = tanh(command)`` on the muscle actuators
-(eq 16), and advance the physics (``mj_step`` then ``mj_step1``, so that the sensors describe the
-new state). The fused step calls the same C functions for each system inside its own loop, so a
+centre of mass (:meth:`~bodies.mujoco.muscles.MuscleIndex.outputs`), set ``ctrl = tanh(command)``
+on the muscle actuators (eq 16), and advance the physics (``mj_step`` then ``mj_step1``, so that
+the sensors describe the new state). The fused step calls the same C functions for each system inside its own loop, so a
 run gives the same numbers whether the Python side or the fused loop drives the body.
 
 The library is compiled once per machine against the headers and ``libmujoco`` that the
@@ -23,6 +23,8 @@ import numpy as np
 
 from neurobody.fused import FusionError, build_library
 
+from .muscles import MuscleIndex
+
 __all__ = ["NativeMuscles", "native_library"]
 
 _SOURCE = r"""
@@ -32,8 +34,8 @@ _SOURCE = r"""
 #include <thread>
 #include <vector>
 
-// the context NativeMuscles builds: the model, the copies' data, sizes, then the body's index
-// and parameter arrays (one entry per muscle unless named otherwise)
+// the context NativeMuscles builds: the model, the copies' data, sizes, then the arrays of the
+// body's MuscleIndex (one entry per muscle unless named otherwise)
 struct Ctx {
   const mjModel* m; mjData** d; const int64_t* p;  // p: muscles, physics steps per control step, ib = force, Ib joints
   const int64_t *act, *qadr, *dadr, *ib_muscles, *ib_qadr, *com;
@@ -48,7 +50,7 @@ static inline Ctx ctx_of(void** c) {
              (const double*)c[16]};
 }
 
-// the body outputs of copy b, as MujocoBody.observe computes them (the same operations in order)
+// the body outputs of copy b, as MuscleIndex.outputs computes them (the same operations in order)
 extern "C" void nb_mj_observe(void** c, int64_t b, double* out) {
   const Ctx x = ctx_of(c);
   const mjData* d = x.d[b];
@@ -149,30 +151,25 @@ def native_library() -> ctypes.CDLL:
 
 class NativeMuscles:
     """The C view of a muscle body's copies: ``datas`` (one ``MjData`` per copy) of ``model``,
-    and the body's index and parameter arrays, which are read through their addresses (so the
-    body must change them in place, as :meth:`MujocoBody.set_damage` does).
-
-    ``arrays`` holds, in this order: ``act, qadr, dadr, ib_muscles, ib_qadr, com_cols`` (integers)
-    and ``gear, offset, rest, strength, scale, damping, ib_gain`` (floats); ``k0`` the reference
-    stiffness and ``ib_force`` whether the Ib signal is the actuator force.
+    and the arrays of the body's :class:`~bodies.mujoco.muscles.MuscleIndex`, which are read
+    through their addresses (so they must be changed in place, as the damage schedule does).
     """
 
-    def __init__(
-        self, model: mujoco.MjModel, datas: list, arrays: dict[str, np.ndarray], k0: float, ib_force: bool
-    ) -> None:
+    def __init__(self, model: mujoco.MjModel, datas: list, index: MuscleIndex) -> None:
         self.lib = native_library()
         self.model, self.datas, self.batch = model, datas, len(datas)
-        self.n = len(arrays["act"])
+        self.n = index.n
         ints = ("act", "qadr", "dadr", "ib_muscles", "ib_qadr", "com_cols")
         reals = ("gear", "offset", "rest", "strength", "scale", "damping", "ib_gain")
+        arrays = {name: getattr(index, name) for name in ints + reals}
         for name in ints:
             if arrays[name].dtype != np.int64 or not arrays[name].flags.c_contiguous:
                 raise TypeError(f"{name} must be a contiguous int64 array")
         for name in reals:
             if arrays[name].dtype != np.float64 or not arrays[name].flags.c_contiguous:
                 raise TypeError(f"{name} must be a contiguous float64 array, changed in place")
-        self.params = np.array([self.n, 1, int(ib_force), len(arrays["ib_muscles"])], dtype=np.int64)
-        self.k0 = np.array([float(k0)])
+        self.params = np.array([self.n, 1, int(index.ib_force), len(index.ib_muscles)], dtype=np.int64)
+        self.k0 = np.array([index.k0])
         self._data_pointers = (ctypes.c_void_p * len(datas))(*(d._address for d in datas))
         # the arrays are kept here, so that the addresses stay theirs
         self._arrays = [arrays[k] for k in ints + reals]
