@@ -21,12 +21,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torch import Tensor
 from torchrl.envs import EnvBase
 
 from neurobody.body import ExternalBody
+
+from .mujoco.render import FrameRenderer
 
 __all__ = ["JointSignals", "MuscleMap", "TorchRLBody", "dm_control_map"]
 
@@ -143,6 +146,7 @@ class TorchRLBody(ExternalBody):
         self._low, self._high = space.low.to(torch.float64), space.high.to(torch.float64)
         self.reset()
         self.control_dt = control_dt if control_dt is not None else float(_dm_control(env).control_timestep())
+        self._frames: FrameRenderer | None = None
 
     @property
     def physics_dt(self) -> float:
@@ -189,6 +193,23 @@ class TorchRLBody(ExternalBody):
             self._td = out
             self.time += self.control_dt
             self._com_pos = self._com_pos + self.control_dt * self.map.com_velocity(self._batched(out))
+
+    def render(self, width: int = 640, height: int = 480, **options) -> np.ndarray:
+        """An RGB frame ``[height, width, 3]`` (uint8) of a single ``DMControlEnv``'s physics, drawn
+        as :meth:`~bodies.mujoco.MujocoBody.render` draws (``options``: ``camera``, ``trails``,
+        ``trail_colours``, ``trail_width``, ``effects`` of
+        :meth:`~bodies.mujoco.render.FrameRenderer.render`)."""
+        if not self.single:
+            raise ValueError("render draws a single environment; render a batch's systems one by one")
+        physics = _dm_control(self.env).physics
+        if self._frames is None:
+            self._frames = FrameRenderer(physics.model.ptr)
+        return self._frames.render(physics.data.ptr, width, height, **options)
+
+    def close(self) -> None:
+        """Release the renderers' GL contexts."""
+        if self._frames is not None:
+            self._frames.close()
 
 
 def dm_control_map(env: EnvBase, com_joint: str = "rootx", **options) -> MuscleMap:

@@ -67,6 +67,19 @@ def test_the_muscle_map_gives_antagonists_and_a_torque_from_their_stiffness_diff
         MuscleMap(joints, ("qd", (0,)), moment_arm=0.0)
 
 
+def test_the_cheetah_renders_as_a_mujoco_body_does():
+    env = _cheetah()
+    body = TorchRLBody(env, dm_control_map(env))
+    body.advance(torch.zeros(1, body.n_muscles), body.control_dt)
+    try:
+        frame = body.render(width=96, height=64, camera=0, effects=False, trails=[[[0, 0, 0.5], [1, 0, 0.5]]])
+    except RuntimeError as err:  # no GL backend on this machine
+        pytest.skip(str(err))
+    finally:
+        body.close()
+    assert frame.shape == (64, 96, 3) and frame.dtype.name == "uint8" and frame.std() > 0
+
+
 def test_a_mismatched_map_or_step_is_named():
     env = _cheetah()
     joints = (JointSignals(("position", 2), ("velocity", 3)),)
