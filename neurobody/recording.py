@@ -531,6 +531,11 @@ class Recorder:
         keys = list(self.records.keys(include_nested=True, leaves_only=True))
         for key in keys:
             crc[_record_file(key)] = zlib.crc32(_records_part(self.records, key, start, self.samples))
+        layout_so_far = self.meta.get("state_layout")
+        if body_state is None and layout_so_far and layout_so_far[-1]["key"] is None:
+            # a run stopped with its body ahead of the neural state: the row keeps its size, the
+            # body's part NaN, which resuming refuses
+            body_state = np.full(layout_so_far[-1]["shape"], np.nan)
         row, layout = _state_row(state, body_state)
         if "state_layout" not in self.meta:
             self.meta |= {"state_layout": layout, "state_row_bytes": len(row)}

@@ -154,6 +154,8 @@ class Simulator:
             self._samples_per_call = min(int(chunk) // self.every, MAX_SAMPLES_PER_CALL)
             self.chunk = self._samples_per_call * self.every
         self._compiled = None
+        #: each step down the fallback chain so far, "from -> to: why" (saved in the runs' meta)
+        self.fallbacks: list[str] = []
         #: the fused co-simulation (physics inside the loop) and the steps of one of its calls
         self._coupled: FusedStepper | None = None
         self._coupled_steps = 0
@@ -290,6 +292,7 @@ class Simulator:
         works)."""
         path = "with loop=True, compile='cpp_wrapper'" if to else "eagerly (compile=False)"
         warnings.warn(f"{reason}; stepping {path} instead", stacklevel=4)
+        self.fallbacks.append(f"{self.compile} -> {to}: {reason}")
         self.compile, self._compiled = to, None
         self._coupled_steps = 0
         if self._samples_per_call > 1:
@@ -377,6 +380,7 @@ class Simulator:
                 )
             except FusionError as error:
                 warnings.warn(f"{error}; the body advances between fused neural steps instead", stacklevel=3)
+                self.fallbacks.append(f"fused with the body inside -> fused: {error}")
                 self._coupled_steps = 0
                 return None
         return self._coupled
@@ -516,7 +520,7 @@ class Simulator:
         the folder back at its last checkpoint, :meth:`resume` continues an incomplete one in
         place, and ``run(loaded.state, more, t0=loaded.t, out_dir=new)`` extends a complete one.
         A co-simulated run's checkpoints hold its body's state too (where the body has
-        ``get_state`` and ``set_state``, as :class:`~bodies.mujoco_body.MujocoBody`), so it
+        ``get_state`` and ``set_state``, as :class:`~bodies.mujoco.MujocoBody`), so it
         resumes as well. ``fsync``: each checkpoint's files reach the disk before the meta that
         counts them (off: faster for a scratch run; a power cut may then lose more than what
         followed the last checkpoint).
@@ -568,6 +572,11 @@ class Simulator:
                 f"{path} cannot be resumed by this simulator: the run saved {'no' if saved.body_state is None else 'a'}"
                 f" body state, and this simulator has {'a' if self.body is not None else 'no'} body"
                 + (f" ({type(self.body).__name__} has no get_state)" if self._body_state() is None else "")
+            )
+        if saved.body_state is not None and not bool(torch.isfinite(saved.body_state).all()):
+            raise ValueError(
+                f"{path} stopped with its body ahead of its neural state (an error inside a co-simulated"
+                " call): its last checkpoint holds no body state to resume from"
             )
         yc, yd = self._prepare(saved.state)
         t0, duration = saved.meta["t0"], saved.meta["duration"]
@@ -630,6 +639,7 @@ class Simulator:
             "every": self.every,
             "chunk": self.chunk,
             "compile": str(self.compile),
+            "fallbacks": list(self.fallbacks),
             "loop": self.loop,
             "event_slots": self.event_slots,
             "t0": t0,
@@ -755,6 +765,8 @@ class Simulator:
             # compile now, before the run's description is written, so that it names the path
             # that runs: a step that cannot be fused runs as compile="cpp_wrapper", one that
             # torch.compile fails on eagerly (a probe chunk, whose result is dropped)
+            if self._coupled_steps and self.body.compiled(self.chunk * self.dt) is not None:
+                self._coupled_stepper(yc, yd)  # the co-simulation's fallback, too, is in the meta
             advance = self._advance_fn(self.chunk, yc, yd)
             if isinstance(advance, FusedStepper):
                 advance.refresh()  # the run's circuit.to() may have replaced buffers

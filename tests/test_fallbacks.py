@@ -5,22 +5,19 @@ naming the reason, and the run's records are those of eager stepping. Each failu
 from __future__ import annotations
 
 import contextlib
-import os
 import warnings
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import pytest
+import torch
 
-import pytest  # noqa: E402
-import torch  # noqa: E402
-
-from bodies.massspring import MassSpring  # noqa: E402
-from neurobody import Circuit  # noqa: E402
-from neurobody.body import HeldBody  # noqa: E402
-from neurobody.fused import FusionError  # noqa: E402
-from neurobody.simulator import Simulator  # noqa: E402
-from tests.test_fast_path import _assert_close  # noqa: E402
-from tests.test_fused_cosim import arm  # noqa: E402
-from tests.test_generality import Matsuoka  # noqa: E402
+from bodies.massspring import MassSpring
+from neurobody import Circuit
+from neurobody.body import HeldBody
+from neurobody.fused import FusionError
+from neurobody.simulator import Simulator
+from tests.test_fast_path import _assert_close
+from tests.test_fused_cosim import arm
+from tests.test_generality import Matsuoka
 
 RECORD = ["matsuoka.y", "body.pos"]
 
@@ -69,7 +66,8 @@ def test_unfusable_and_uncompilable_falls_back_to_eager(no_fusion, no_inductor):
     assert len(messages) == 2, messages
     assert "aten.forced.default; stepping with loop=True, compile='cpp_wrapper' instead" in messages[0]
     assert "torch.compile failed" in messages[1] and "stepping eagerly (compile=False) instead" in messages[1]
-    assert run.meta["compile"] == "False"  # the run says what ran
+    assert run.meta["compile"] == "False"  # the run says what ran, and how it got there
+    assert [f.split(":")[0] for f in run.meta["fallbacks"]] == ["fused -> cpp_wrapper", "cpp_wrapper -> False"]
     _assert_close(_run(circuit, False, loop=True), run, atol=0)
 
 

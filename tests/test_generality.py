@@ -6,23 +6,21 @@ body. The circuit compiles once per body and dtype (three small C++ builds)."""
 
 from __future__ import annotations
 
-import os
 import warnings
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import pytest
+import torch
+from torch import nn
 
-import pytest  # noqa: E402
-import torch  # noqa: E402
-from torch import nn  # noqa: E402
-
-from bodies.massspring import MassSpring  # noqa: E402
-from neurobody import Block, Circuit, Event, Port  # noqa: E402
-from neurobody.block import register_parameters  # noqa: E402
-from neurobody.body import HeldBody  # noqa: E402
-from neurobody.fused import FusedStepper, FusionError, compiler  # noqa: E402
-from neurobody.simulator import Simulator  # noqa: E402
-from tests.test_fast_path import _assert_close  # noqa: E402
-from tests.test_fused_cosim import arm  # noqa: E402
+from bodies.massspring import MassSpring
+from neurobody import Block, Circuit, Port
+from neurobody.block import register_parameters
+from neurobody.body import HeldBody
+from neurobody.fused import FusedStepper, FusionError, compiler
+from neurobody.simulator import Simulator
+from tests.helpers import CrossingCounter
+from tests.test_fast_path import _assert_close
+from tests.test_fused_cosim import arm
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler")
 
@@ -222,28 +220,6 @@ class Squash(Block):
         return {"command": torch.clamp(raw - 0.5, min=-1.0, max=1.0)}
 
 
-class Counter(Block):
-    """Counts upward zero crossings of the first unit's input (a discrete state, events)."""
-
-    has_update = True
-
-    def __init__(self, n: int) -> None:
-        super().__init__()
-        self.state_ports = (Port("count", (1,), discrete=True),)
-        self.input_ports = (Port("u", (n,)),)
-        self.output_ports = (Port("count", (1,), feedthrough=False),)
-
-    def state_output(self, state):
-        return {"count": state["count"]}
-
-    def update(self, before, after, inputs_before, inputs_after, t, dt):
-        u0, u1 = inputs_before["u"][:, 0], inputs_after["u"][:, 0]
-        hit = (u0 < 0) & (u1 >= 0)
-        frac = -u0 / torch.where(hit, u1 - u0, torch.ones_like(u0))
-        count = after["count"] + hit[:, None].to(u0.dtype)
-        return {"count": count}, {"up": Event(hit, t + frac * dt, torch.cat([count, u1[:, None]], dim=-1))}
-
-
 def suite_circuit(body: Block, n: int) -> Circuit:
     """The twelve blocks around ``body`` (whose ``command`` and ``length`` have ``n`` values)."""
     systems = torch.arange(BATCH, dtype=torch.float64)
@@ -260,7 +236,7 @@ def suite_circuit(body: Block, n: int) -> Circuit:
         "readout": Readout(n),
         "normaliser": Normaliser(n),
         "squash": Squash(n),
-        "counter": Counter(n),
+        "counter": CrossingCounter(n),
     }
     wires = [
         "body.length -> matsuoka.feedback",

@@ -14,27 +14,24 @@ alone, which retraces the batch exactly, to render the last seconds of its run a
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; before mujoco is first imported
+import numpy as np
+from torch import Tensor
+from torchrl.envs import DMControlEnv, SerialEnv
 
-import numpy as np  # noqa: E402
-from torch import Tensor  # noqa: E402
-from torchrl.envs import DMControlEnv, SerialEnv  # noqa: E402
+from bodies.torchrl_body import MuscleMap, TorchRLBody, dm_control_map
 
-from bodies.torchrl_body import MuscleMap, TorchRLBody, dm_control_map  # noqa: E402
-
-from ..analysis.plotting_locomotion import plot_distance, plot_time_courses  # noqa: E402
-from ..analysis.plotting_robots import kind_columns  # noqa: E402
-from ..architectures import paper_circuit  # noqa: E402
-from ..body import HeldBody  # noqa: E402
-from ..simulator import Simulator  # noqa: E402
-from .results import Result, unsaved  # noqa: E402
-from .robot_engine import learning_split, robot_config, save_video, seeded_phases  # noqa: E402
+from ..analysis.plotting_locomotion import plot_distance, plot_time_courses
+from ..analysis.plotting_robots import kind_columns
+from ..architectures import paper_circuit
+from ..body import HeldBody
+from ..simulator import Simulator
+from .results import Result, unsaved
+from .robot_engine import learning_split, robot_config, save_video, seeded_phases
 
 __all__ = ["CheetahExploration", "CheetahSettings", "cheetah_exploration", "plot_cheetah_figures"]
 
