@@ -76,3 +76,17 @@ class Exploder(Block):
 
     def initial_state(self, batch, dtype, device):
         return {"y": torch.ones(batch, 1, dtype=dtype, device=device)}
+
+
+def assert_runs_close(eager, fused, atol: float = 1e-12) -> None:
+    """Two runs' records, final states and events agree to ``atol`` (the events exactly in batch)."""
+    for key in eager.records.keys(True, True):
+        torch.testing.assert_close(fused.records[key], eager.records[key], rtol=0, atol=atol, msg=str(key))
+    for key in eager.state.keys(True, True):
+        torch.testing.assert_close(fused.state[key], eager.state[key], rtol=0, atol=atol, msg=str(key))
+    assert fused.events.keys() == eager.events.keys()
+    for name, ev in eager.events.items():
+        assert torch.equal(torch.as_tensor(fused.events[name].batch), torch.as_tensor(ev.batch)), name
+        for field in ("time", "values"):
+            got, want = (torch.as_tensor(getattr(e, field)) for e in (fused.events[name], ev))
+            torch.testing.assert_close(got, want, rtol=0, atol=atol, msg=f"{name}.{field}")

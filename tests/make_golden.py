@@ -3,8 +3,8 @@
 import json
 
 from neurobody.architectures import PaperConfig
-from tests.test_paper_circuit import GOLDEN, PHASES, _golden_values, _run
+from tests.test_paper_circuit import GOLDEN, PHASES, golden_values, paper_run
 
 if __name__ == "__main__":
-    GOLDEN.write_text(json.dumps(_golden_values(_run(PaperConfig(), PHASES, 30.0))))
+    GOLDEN.write_text(json.dumps(golden_values(paper_run(PaperConfig(), PHASES, 30.0))))
     print(f"wrote {GOLDEN}")

@@ -15,7 +15,7 @@ from neurobody import Circuit
 from neurobody.body import HeldBody
 from neurobody.fused import FusionError
 from neurobody.simulator import Simulator
-from tests.test_fast_path import _assert_close
+from tests.helpers import assert_runs_close
 from tests.test_fused_cosim import arm
 from tests.test_generality import Matsuoka
 
@@ -68,7 +68,7 @@ def test_unfusable_and_uncompilable_falls_back_to_eager(no_fusion, no_inductor):
     assert "torch.compile failed" in messages[1] and "stepping eagerly (compile=False) instead" in messages[1]
     assert run.meta["compile"] == "False"  # the run says what ran, and how it got there
     assert [f.split(":")[0] for f in run.meta["fallbacks"]] == ["fused -> cpp_wrapper", "cpp_wrapper -> False"]
-    _assert_close(_run(circuit, False, loop=True), run, atol=0)
+    assert_runs_close(_run(circuit, False, loop=True), run, atol=0)
 
 
 @pytest.mark.parametrize("loop", [False, True])
@@ -76,7 +76,7 @@ def test_a_failing_torch_compile_steps_eagerly(no_inductor, loop):
     circuit = _circuit()
     with pytest.warns(UserWarning, match="torch.compile failed on this circuit"):
         run = _run(circuit, True, loop=loop)
-    _assert_close(_run(circuit, False, loop=loop), run, atol=0)
+    assert_runs_close(_run(circuit, False, loop=loop), run, atol=0)
 
 
 def test_the_co_simulation_falls_back_down_to_eager(no_fusion, no_inductor):
@@ -91,7 +91,7 @@ def test_the_co_simulation_falls_back_down_to_eager(no_fusion, no_inductor):
         with pytest.warns(UserWarning) if compile else contextlib.nullcontext():
             runs.append(sim.run(circuit.initial_state(2), 1.0, progress=False))
         body.close()
-    _assert_close(runs[1], runs[0], atol=0)
+    assert_runs_close(runs[1], runs[0], atol=0)
 
 
 def test_a_circuit_without_discrete_state_compiles_in_a_loop():
@@ -102,4 +102,4 @@ def test_a_circuit_without_discrete_state_compiles_in_a_loop():
         warnings.filterwarnings("error", message=".*stepping")
         run = _run(circuit, "cpp_wrapper", loop=True)
     assert run.meta["compile"] == "cpp_wrapper"
-    _assert_close(_run(circuit, False, loop=True), run, atol=1e-12)
+    assert_runs_close(_run(circuit, False, loop=True), run, atol=1e-12)

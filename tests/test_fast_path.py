@@ -17,7 +17,7 @@ from neurobody.block import register_parameters
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused import compiler
 from neurobody.simulator import Simulator
-from tests.helpers import Oscillator
+from tests.helpers import Oscillator, assert_runs_close
 from tests.test_docs import python_blocks
 
 pytestmark = [
@@ -39,19 +39,6 @@ def _runs(circuit: Circuit, batch: int, duration: float, dt: float, record: list
     ]
 
 
-def _assert_close(eager, fused, atol: float = 1e-12) -> None:
-    for key in eager.records.keys(True, True):
-        torch.testing.assert_close(fused.records[key], eager.records[key], rtol=0, atol=atol, msg=str(key))
-    for key in eager.state.keys(True, True):
-        torch.testing.assert_close(fused.state[key], eager.state[key], rtol=0, atol=atol, msg=str(key))
-    assert fused.events.keys() == eager.events.keys()
-    for name, ev in eager.events.items():
-        assert torch.equal(torch.as_tensor(fused.events[name].batch), torch.as_tensor(ev.batch)), name
-        for field in ("time", "values"):
-            got, want = (torch.as_tensor(getattr(e, field)) for e in (fused.events[name], ev))
-            torch.testing.assert_close(got, want, rtol=0, atol=atol, msg=f"{name}.{field}")
-
-
 def test_fused_paper_circuit_equals_eager_stepping():
     """Basic and learning systems in one batch (a per-system parameter), recorded every 50 steps."""
     phases = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0], [0.0, 0.3, 0.2]], dtype=torch.float64)
@@ -59,7 +46,7 @@ def test_fused_paper_circuit_equals_eager_stepping():
     record = ["performance.E", "controller.mu", "body.pos", "plasticity.w", "phase.phi"]
     eager, fused = _runs(circuit, 3, 12.0, 0.02, record, every=50, chunk=50)
     assert len(eager.events["phase.phase"]) >= 3  # CPG 1 crosses about every 8.1 s
-    _assert_close(eager, fused)
+    assert_runs_close(eager, fused)
     assert fused.meta["compile"] == "fused"
 
 
@@ -77,10 +64,10 @@ def test_fused_samples_inside_a_call_equal_one_sample_per_call():
     state = circuit.initial_state(2)
     want, got = (sim.run(state, 12.3) for sim in (eager, fused))
     assert got.records.shape[-1] == want.records.shape[-1] == 13  # samples at 0, 50, ..., 600
-    _assert_close(want, got)
+    assert_runs_close(want, got)
     # on from step 615 (15 steps after a sample): the next call's first sample comes 35 steps in
     more = [sim.run(run.state, 5.0, t0=run.t) for sim, run in ((eager, want), (fused, got))]
-    _assert_close(*more)
+    assert_runs_close(*more)
 
 
 def test_fused_numbers_do_not_depend_on_what_is_recorded():
@@ -128,7 +115,7 @@ def test_fused_threads_split_the_systems_bit_for_bit():
     finally:
         torch.set_num_threads(before)
     for other in runs[1:]:
-        _assert_close(runs[0], other, atol=0.0)
+        assert_runs_close(runs[0], other, atol=0.0)
 
 
 def _tutorial_namespace() -> dict:
@@ -154,7 +141,7 @@ def test_fused_tutorial_circuit_equals_eager_stepping():
     wires += ["speed.speed -> mix.a", "avg.y -> mix.b"]
     circuit = Circuit(blocks, wires, constants={"cpg.z": ns["Z_STABLE"], "plasticity.mu": 0.0})
     eager, fused = _runs(circuit, 3, 4.0, 0.01, ["laps.laps", "mix.out", "body.com_pos"], every=40, chunk=40)
-    _assert_close(eager, fused)
+    assert_runs_close(eager, fused)
 
 
 class Ticker(Block):
@@ -186,7 +173,7 @@ def test_fused_events_are_neither_lost_nor_duplicated(slots, chunk):
     periods = torch.tensor([1.0, 5.0, 7.0], dtype=torch.float64)
     circuit = Circuit({"tick": Ticker(periods), "osc": Oscillator()}, constants={"osc.f": 0.0})
     eager, fused = _runs(circuit, 3, 0.6, 0.01, ["tick.n", "osc.q"], every=10, chunk=chunk, event_slots=slots)
-    _assert_close(eager, fused)
+    assert_runs_close(eager, fused)
     ticks = fused.events["tick.tick"]
     for b, period in enumerate(periods.tolist()):
         n = torch.as_tensor(ticks.of(b).values)[:, 0]

@@ -18,8 +18,7 @@ from neurobody.block import register_parameters
 from neurobody.body import HeldBody
 from neurobody.fused import FusedStepper, FusionError, compiler
 from neurobody.simulator import Simulator
-from tests.helpers import CrossingCounter
-from tests.test_fast_path import _assert_close
+from tests.helpers import CrossingCounter, assert_runs_close
 from tests.test_fused_cosim import arm
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler")
@@ -285,7 +284,7 @@ def test_suite_on_the_mass_spring_fused_equals_eager_float64_and_float32():
         assert fused.meta["compile"] == "fused"
         assert fused.records["body", "pos"].dtype == dtype
         assert len(eager.events["counter.up"]) >= 2 * BATCH, "the counter's events are exercised"
-        _assert_close(eager, fused, atol=atol)
+        assert_runs_close(eager, fused, atol=atol)
 
 
 def test_suite_on_a_mujoco_body_fused_equals_eager():
@@ -309,7 +308,7 @@ def test_suite_on_a_mujoco_body_fused_equals_eager():
         body.close()
     eager, fused = runs
     assert len(eager.events["counter.up"]) >= BATCH
-    _assert_close(eager, fused, atol=1e-12)
+    assert_runs_close(eager, fused, atol=1e-12)
 
 
 def test_unsupported_operation_names_the_operation_and_the_block():
@@ -368,4 +367,4 @@ def test_plain_tensor_attribute_is_read_as_a_constant():
         for c in (False, "fused")
     ]
     assert runs[1].meta["compile"] == "fused"
-    _assert_close(*runs)
+    assert_runs_close(*runs)

@@ -40,7 +40,7 @@ NUMBA_NAMES = {
 PHASES = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0], [0.0, 0.3, 0.2]], dtype=torch.float64)
 
 
-def _run(config: PaperConfig, phases: torch.Tensor, duration: float, dtype=torch.float64, every: int = 100, **kw):
+def paper_run(config: PaperConfig, phases: torch.Tensor, duration: float, dtype=torch.float64, every: int = 100, **kw):
     circuit = massspring_circuit(config, initial_phase=phases)
     sim = Simulator(circuit, dt=config.dt, record=["performance.E", "controller.mu", "body.pos"], every=every, **kw)
     return sim.run(circuit.initial_state(len(phases), dtype=dtype), duration, progress=False)
@@ -50,7 +50,7 @@ def test_looped_stepping_equals_unrolled_stepping():
     """The paper's circuit stepped in a while_loop (the fast path of long runs) gives the same
     records, state and phase events, bit for bit, as unrolled chunks of the same length."""
     config = PaperConfig(learning=torch.tensor([0.0, 1.0, 1.0]), dt=0.02)
-    runs = [_run(config, PHASES, 40.0, every=100, chunk=100, loop=loop) for loop in (False, True)]
+    runs = [paper_run(config, PHASES, 40.0, every=100, chunk=100, loop=loop) for loop in (False, True)]
     assert (runs[0].state == runs[1].state).all()
     for key in runs[0].records.keys(True, True):
         assert torch.equal(runs[0].records[key], runs[1].records[key]), key
@@ -80,7 +80,7 @@ def test_matches_the_independent_numba_loop():
         )
 
 
-def _golden_values(run) -> dict:
+def golden_values(run) -> dict:
     return {
         "E": run.records["performance", "E"][:, :, 0].tolist(),
         "mu": run.records["controller", "mu"][:, :, 0].tolist(),
@@ -90,18 +90,18 @@ def _golden_values(run) -> dict:
 
 def test_seeded_golden_trajectory():
     """A short run pinned to a stored trajectory (regenerate: ``python tests/make_golden.py``)."""
-    run = _run(PaperConfig(), PHASES, 30.0)
+    run = paper_run(PaperConfig(), PHASES, 30.0)
     golden = json.loads(GOLDEN.read_text())
-    for key, values in _golden_values(run).items():
+    for key, values in golden_values(run).items():
         np.testing.assert_allclose(values, golden[key], rtol=0, atol=1e-8, err_msg=key)
 
 
 @pytest.mark.slow
 def test_batch_equals_single_runs():
     config = PaperConfig(learning=torch.tensor([0.0, 1.0, 1.0]), dt=0.02)
-    batch = _run(config, PHASES, 100.0)
+    batch = paper_run(config, PHASES, 100.0)
     for i in range(len(PHASES)):
-        single = _run(config.with_(learning=float(config.learning[i])), PHASES[i : i + 1], 100.0)
+        single = paper_run(config.with_(learning=float(config.learning[i])), PHASES[i : i + 1], 100.0)
         for key in ("performance", "E"), ("controller", "mu"), ("body", "pos"):
             torch.testing.assert_close(batch.records[key][i : i + 1], single.records[key], rtol=0, atol=1e-10)
 
@@ -109,18 +109,18 @@ def test_batch_equals_single_runs():
 def test_float32_agrees_with_float64_over_a_short_horizon():
     # the system starts exploring (mu -> 1, maximal chaoticity), so rounding differences grow
     # about fourfold per half second: agreement is only expected over a few seconds
-    r64 = _run(PaperConfig(), PHASES, 2.0, every=10)
-    r32 = _run(PaperConfig(), PHASES, 2.0, dtype=torch.float32, every=10)
+    r64 = paper_run(PaperConfig(), PHASES, 2.0, every=10)
+    r32 = paper_run(PaperConfig(), PHASES, 2.0, dtype=torch.float32, every=10)
     assert r32.records["body", "pos"].dtype == torch.float32
     torch.testing.assert_close(r32.records["body", "pos"].double(), r64.records["body", "pos"], rtol=0, atol=1e-5)
 
 
 def test_printed_model_leaves_the_mass_at_rest():
     config = PaperConfig.printed(dt=0.01)
-    run = _run(config, PHASES, 20.0)
+    run = paper_run(config, PHASES, 20.0)
     assert float(run.records["body", "pos"].abs().max()) < 1e-12
     # ...while the working geometry moves it
-    assert float(_run(PaperConfig(), PHASES, 20.0).records["body", "pos"].abs().max()) > 0.05
+    assert float(paper_run(PaperConfig(), PHASES, 20.0).records["body", "pos"].abs().max()) > 0.05
 
 
 def test_holding_the_pattern_disconnects_the_cpgs_sensory_input():

@@ -33,7 +33,7 @@ from torch import Tensor
 from ..blocks.constants import EPS_STABLE
 from .bootstrap import Comparison, Interval, bootstrap_sums, compare_groups
 from .phase_space import circular_mean, wrap
-from .visits import _sampling_interval, _signal, performance_histograms, stable_stretches
+from .visits import as_signal, performance_histograms, sampling_interval, stable_stretches
 
 __all__ = [
     "HIGH_E",
@@ -143,7 +143,7 @@ def limb_visits(
         eps: the stability threshold (0.001, section 4.1).
         system: the batch index stored in each visit.
     """
-    t, m, ev = _signal(time), _signal(mu), _signal(e)
+    t, m, ev = as_signal(time), as_signal(mu), as_signal(e)
     p = wrap(torch.as_tensor(phi, dtype=torch.float64))
     n = t.shape[0]
     if not (m.shape == ev.shape == (n,) and p.dim() == 2 and p.shape[0] == n):
@@ -151,7 +151,7 @@ def limb_visits(
             f"expected time, mu, E of shape [T] and phi [T, d]; got {tuple(t.shape)}, {tuple(m.shape)}, "
             f"{tuple(ev.shape)}, {tuple(p.shape)}"
         )
-    dt = _sampling_interval(t)
+    dt = sampling_interval(t)
     visits = []
     for i0, i1 in stable_stretches(m, eps):
         seg = ev[i0:i1]

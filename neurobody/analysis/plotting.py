@@ -117,11 +117,13 @@ E_NORM = BoundaryNorm(E_LEVELS, E_CMAP.N, clip=True)
 REGION_COLOURS = dict(zip(REGIONS, ("tab:red", "tab:blue", "tab:green", "tab:orange"), strict=True))
 
 
-def _wrap(phi: np.ndarray) -> np.ndarray:
+def wrap_phase(phi: np.ndarray) -> np.ndarray:
+    """Phases wrapped into [-pi, pi)."""
     return np.mod(phi + math.pi, 2 * math.pi) - math.pi
 
 
-def _save(fig, path: str | Path, title: str) -> None:
+def save_figure(fig, path: str | Path, title: str) -> None:
+    """Save ``fig`` to ``path`` with ``title`` above it (none where empty), and close it."""
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
@@ -147,7 +149,7 @@ def plot_epoch_time_course(
     ``phi [T, 2]``."""
     t = np.asarray(time, dtype=float)
     mu, e, e_d, z = (np.asarray(x, dtype=float).reshape(len(t)) for x in (mu, e, e_d, z))
-    phi = _wrap(np.asarray(phi, dtype=float).reshape(len(t), 2))
+    phi = wrap_phase(np.asarray(phi, dtype=float).reshape(len(t), 2))
     dt = t[1] - t[0] if len(t) > 1 else 0.0
     fig, axes = plt.subplots(4, 1, figsize=(8, 7), sharex=True)
     axes[0].plot(t, mu, "k", lw=0.8)
@@ -169,7 +171,7 @@ def plot_epoch_time_course(
         for ax in axes:
             ax.axvspan(t[i0], t[i1 - 1] + dt, color="0.85", lw=0, zorder=0)
     axes[0].set_title(f"shaded: stable regime (μ < {eps:g})", fontsize=8)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_visits_map(
@@ -200,7 +202,7 @@ def plot_visits_map(
     the quadrant borders dashed, each peak labelled A-D and the highest one circled.
     """
     if isinstance(points, np.ndarray) or not all(isinstance(v, Visit) for v in points):
-        xy = _wrap(np.asarray(points, dtype=float).reshape(-1, 2))
+        xy = wrap_phase(np.asarray(points, dtype=float).reshape(-1, 2))
         val = None if values is None else np.asarray(values, dtype=float).reshape(-1)
         size, edge = 4, "none"
     else:
@@ -244,7 +246,7 @@ def plot_visits_map(
     _torus_axes(ax, "")
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def _grouped_bars(ax, x: np.ndarray, width: float, series: Sequence[np.ndarray], labels: Sequence[str]) -> None:
@@ -271,7 +273,7 @@ def plot_region_bars(
         ax.set_xticks(x, REGIONS)
         ax.set_xlabel("region")
         ax.set_ylabel(ylabel)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_performance_histograms(
@@ -296,7 +298,7 @@ def plot_performance_histograms(
         ax.set_ylabel(ylabel)
         ax.set_xticks(edges)
         ax.tick_params(axis="x", labelsize=7)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_landscape_sequences(result: LandscapeSequences, path: str | Path, title: str) -> None:
@@ -325,4 +327,4 @@ def plot_landscape_sequences(result: LandscapeSequences, path: str | Path, title
             ax.set_xlabel("φ12 (rad)", fontsize=7)
             ax.set_ylabel("φ13 (rad)", fontsize=7)
             ax.set_title(f"{label}: share of A (2nd half) {land.region_share(land.duration / 2)['A']:.2f}", fontsize=8)
-    _save(fig, path, title)
+    save_figure(fig, path, title)

@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .plotting import PI_TICKS, _save  # noqa: E402
+from .plotting import PI_TICKS, save_figure  # noqa: E402
 
 __all__ = ["DamageTraces", "plot_damage_limb_phases", "plot_damage_time_courses"]
 
@@ -74,7 +74,7 @@ def plot_damage_time_courses(
         ax_mu.set_ylabel("μ (dotted: stable below)")
         ax_mu.set_xlabel("time (s); dashed: the damage")
         ax_e.legend(fontsize=6, ncol=2, loc="upper left")
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_damage_limb_phases(
@@ -123,4 +123,4 @@ def plot_damage_limb_phases(
         ax.grid(axis="x", color="0.9")
         ax.set_xlabel("limb phase difference (open: before the damage, filled: after)")
         ax.set_title(label, fontsize=9)
-    _save(fig, path, title)
+    save_figure(fig, path, title)

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .plotting import PI_TICKS, _save  # noqa: E402
+from .plotting import PI_TICKS, save_figure  # noqa: E402
 
 __all__ = ["GaitPoints", "SearchCurve", "best_so_far_on_grid", "plot_search_comparison"]
 
@@ -109,4 +109,4 @@ def plot_search_comparison(
     ax_g.set_ylabel(f"phase of {names[2]} against {names[0]} (rad)" if len(names) > 2 else "")
     ax_g.set_title("gaits found (good candidates; stable visits)", fontsize=9)
     ax_g.legend(fontsize=7, loc="upper right")
-    _save(fig, path, title)
+    save_figure(fig, path, title)

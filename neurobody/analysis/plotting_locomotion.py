@@ -21,7 +21,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
 
 from ..blocks.constants import EPS_STABLE  # noqa: E402
 from .locomotion import HIGH_E, LOW_E, STALL_BAND, LimbVisit, performance_bins  # noqa: E402
-from .plotting import PI_TICKS, _save, _wrap  # noqa: E402
+from .plotting import PI_TICKS, save_figure, wrap_phase  # noqa: E402
 from .visits import performance_histograms, stable_stretches  # noqa: E402
 
 __all__ = [
@@ -132,7 +132,7 @@ def plot_time_courses(
                 ax.set_title(f"{label}  (shaded: stable, μ < {eps:g}; black: μ)", fontsize=9)
                 ax.legend(loc="upper right", fontsize=7)
         axes[min(rows, len(members)) - 1, c].set_xlabel("time (s)")
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def _phase_pairs(d: int) -> list[tuple[int, int]]:
@@ -165,7 +165,7 @@ def plot_limb_phase_exploration(groups: Sequence[ExplorationGroup], path: str | 
     ncol = len(pairs) + 2
     fig, axes = plt.subplots(len(groups), ncol, figsize=(4.2 * ncol, 4.0 * len(groups)), squeeze=False)
     for r, g in enumerate(groups):
-        pts = _wrap(np.asarray(g.points, dtype=float).reshape(-1, d))
+        pts = wrap_phase(np.asarray(g.points, dtype=float).reshape(-1, d))
         val = np.asarray(g.values, dtype=float).reshape(-1)
         top = np.array([v.phi_at_max for v in g.visits], dtype=float).reshape(-1, d)
         top_e = np.array([v.max_e for v in g.visits], dtype=float)
@@ -190,7 +190,7 @@ def plot_limb_phase_exploration(groups: Sequence[ExplorationGroup], path: str | 
             ax.set_xticks(edges[::2])
             if c == 0:
                 ax.yaxis.get_major_locator().set_params(integer=True)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_visit_performance(
@@ -219,7 +219,7 @@ def plot_visit_performance(
     ax = fig.add_subplot(grid[:, 1])
     j = min(1, np.asarray(groups[0].points).shape[-1] - 1)  # (phi_12, phi_13)
     for k in reversed(range(len(groups))):  # the basic system's points on top, as in Figure 12
-        pts = _wrap(np.asarray(groups[k].points, dtype=float))
+        pts = wrap_phase(np.asarray(groups[k].points, dtype=float))
         if pts.size:
             ax.scatter(pts[:, 0], pts[:, j], s=3, c=_GROUP_COLOURS[k % 2], linewidths=0, label=groups[k].label)
     for k, g in enumerate(groups):
@@ -230,7 +230,7 @@ def plot_visit_performance(
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
     ax.set_title("visited limb phases superposed", fontsize=9)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def _interval_bars(ax, x: np.ndarray, width: float, entry: dict, label: str, colour: str) -> None:
@@ -281,7 +281,7 @@ def plot_histogram_intervals(statistics: dict, path: str | Path, title: str = ""
     ax.set_xticks(x, [m.replace(" (", "\n(") for m in measures], fontsize=7)
     ax.set_ylabel(f"fraction above E = {high['threshold']:g}")
     ax.legend(fontsize=8, loc="upper right")
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_stall(
@@ -323,7 +323,7 @@ def plot_stall(
     axes[2].set_xlabel("log10 μ (all samples)")
     axes[2].set_ylabel("density")
     axes[2].legend(fontsize=7)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_snapshots(
@@ -368,7 +368,7 @@ def plot_snapshots(
     ax.set_ylabel("y (m)")
     ax.legend(fontsize=7, loc="best")
     ax.set_title(f"top view, t = {t[0]:.1f}-{t[-1]:.1f} s (numbered dots: the snapshots)", fontsize=9)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_oscillations(behaviours: Sequence[Oscillations], path: str | Path, title: str = "") -> None:
@@ -396,7 +396,7 @@ def plot_oscillations(behaviours: Sequence[Oscillations], path: str | Path, titl
         a3.set_ylabel(f"CPG 2-{x.shape[1]} output x")
         a3.set_aspect("equal", adjustable="datalim")
         a3.set_title(f"{'AB'[r % 2]}3 CPG outputs against CPG 1", fontsize=9)
-    _save(fig, path, title)
+    save_figure(fig, path, title)
 
 
 def plot_distance(
@@ -419,4 +419,4 @@ def plot_distance(
         ax.set_xlabel("time (s)")
         ax.legend(fontsize=7)
     axes[0, 0].set_ylabel("distance (m)")
-    _save(fig, path, title)
+    save_figure(fig, path, title)

@@ -145,13 +145,13 @@ def _phases(phi: Tensor | np.ndarray | Sequence) -> Tensor:
     return p
 
 
-def _signal(x: Tensor | np.ndarray | Sequence) -> Tensor:
+def as_signal(x: Tensor | np.ndarray | Sequence) -> Tensor:
     """A recorded scalar signal ``[..., T]`` (a trailing port dimension of 1 is dropped)."""
     x = torch.as_tensor(x, dtype=torch.float64)
     return x[..., 0] if x.dim() > 1 and x.shape[-1] == 1 else x
 
 
-def _sampling_interval(time: Tensor) -> float:
+def sampling_interval(time: Tensor) -> float:
     """The (regular) interval of samples ``[..., T]``."""
     if time.shape[-1] < 2:
         raise ValueError("need at least two samples to know the sampling interval")
@@ -203,7 +203,7 @@ def region_of(
 def stable_stretches(mu: Tensor | np.ndarray | Sequence, eps: float = EPS_STABLE) -> list[tuple[int, int]]:
     """The maximal runs of samples with ``mu < eps`` in a trace ``[T]``, as ``(start, stop)``
     index pairs (``stop`` exclusive), in time order. NaN counts as not stable."""
-    stable = (_signal(mu) < eps).to(torch.int8)
+    stable = (as_signal(mu) < eps).to(torch.int8)
     if stable.dim() != 1:
         raise ValueError(f"mu must be one trace [T] (or [T, 1]), got shape {tuple(stable.shape)}")
     zero = torch.zeros(1, dtype=torch.int8)
@@ -222,7 +222,7 @@ def stable_points(
     """The phases ``[M, 2]`` (wrapped) and performances ``[M]`` of all samples in the stable
     regime, from records of any leading shape (``phi [..., 2]``, ``mu`` and ``e [...]``):
     the visited points of Figures 7A,D and 9A,D."""
-    p, m, ev = _phases(phi), _signal(mu), _signal(e)
+    p, m, ev = _phases(phi), as_signal(mu), as_signal(e)
     stable = m < eps
     return wrap(p[stable]), ev[stable]
 
@@ -252,14 +252,14 @@ def find_visits(
     Returns:
         The visits in time order; one that touches the first or last sample has ``open=True``.
     """
-    t, m, ev, p = _signal(time), _signal(mu), _signal(e), wrap(_phases(phi))
+    t, m, ev, p = as_signal(time), as_signal(mu), as_signal(e), wrap(_phases(phi))
     n = t.shape[0]
     if not (m.shape == ev.shape == t.shape == (n,) and p.shape == (n, 2)):
         raise ValueError(
             f"expected time, mu, E of shape [T] (or [T, 1]) and phi [T, 2]; got {tuple(t.shape)}, "
             f"{tuple(m.shape)}, {tuple(ev.shape)}, {tuple(p.shape)}"
         )
-    dt = _sampling_interval(t)
+    dt = sampling_interval(t)
     regions = region_index(p, scheme)
     visits = []
     for i0, i1 in stable_stretches(m, eps):
@@ -345,10 +345,10 @@ def residence(
         scheme: how phases map to regions (:func:`region_index`).
     """
     regions = region_index(phi, scheme)
-    stable = _signal(mu) < eps
+    stable = as_signal(mu) < eps
     if regions.shape != stable.shape:
         raise ValueError(f"phi [..., 2] and mu [...] must match, got {tuple(regions.shape)} and {tuple(stable.shape)}")
-    dt = _sampling_interval(_signal(time))
+    dt = sampling_interval(as_signal(time))
     n_all, n_stable = regions.numel(), int(stable.sum())
     out = {}
     for i, r in enumerate(REGIONS):
