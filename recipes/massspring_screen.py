@@ -9,19 +9,18 @@ verdicts of the mechanism, (d) and (e) (:func:`neurobody.experiments.claims.scre
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import torch
 
+from neurobody.experiments import cli
 from neurobody.experiments.claims import SCREEN_HEADER, screen_row
-from neurobody.experiments.cli import add_stepping_arguments, stepping_of
 from neurobody.experiments.exploration import rejudge
 
 
 def main(argv: list[str] | None = None) -> str:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = cli.recipe_parser(__doc__)
     p.add_argument("studies", type=Path, nargs="+", help="finished studies (summary.json and run/)")
     p.add_argument("--labels", nargs="+", help="a label per study (default: the folder's name)")
     p.add_argument("--lock-check", type=float, default=1000.0, help="periods a final stable stay is stepped on")
@@ -29,8 +28,8 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument(
         "--reuse", action="store_true", help="take a study's claims.json where one was written after its summary.json"
     )
-    add_stepping_arguments(p)
-    args = p.parse_args(argv)
+    cli.add_stepping_arguments(p)
+    args = cli.parse(p, argv)
     labels = args.labels or [s.name for s in args.studies]
     if len(labels) != len(args.studies):
         p.error(f"give one label per study: {len(args.studies)} studies, {len(labels)} labels")
@@ -41,7 +40,7 @@ def main(argv: list[str] | None = None) -> str:
         if args.reuse and saved.exists() and saved.stat().st_mtime >= (study / "summary.json").stat().st_mtime:
             judged = json.loads(saved.read_text())
         else:
-            judged = rejudge(study, args.lock_check, stepping_of(args))
+            judged = rejudge(study, args.lock_check, cli.stepping_of(args))
         if args.out is not None:
             (study / "claims.json").write_text(json.dumps(judged, indent=1, default=float))
         rows.append(screen_row(label, judged["unsourced"], judged["claims"]))

@@ -7,6 +7,10 @@ loads from JSON. The recipes in ``recipes/`` are thin command lines around them.
 * :mod:`~neurobody.experiments.exploration` -- Figures 6-9, Figure 8's procedure and the claims'
   verdicts (:func:`exploration_study`);
 * :mod:`~neurobody.experiments.sweep` -- the paper's ambiguous readings side by side;
+* :mod:`~neurobody.experiments.lock`, :mod:`~neurobody.experiments.wander`,
+  :mod:`~neurobody.experiments.aspiration`, :mod:`~neurobody.experiments.calibrate` -- whether a
+  wave can be left, how far the phases wander at fixed mu, E_d through a run, and the CMA-ES fit
+  of the open parameters;
 * :mod:`~neurobody.experiments.robot_registry` -- the MuJoCo robots by name
   (:func:`~neurobody.experiments.robot_registry.load_robot`), and
   :mod:`~neurobody.experiments.robot_engine` -- the exploration engine the robot studies share
@@ -17,8 +21,9 @@ loads from JSON. The recipes in ``recipes/`` are thin command lines around them.
   simulated time (its episodes: :mod:`~neurobody.experiments.episodes`),
   :mod:`~neurobody.experiments.cheetah` -- dm_control's cheetah (these import dm_control, so
   are not imported here);
-* :mod:`~neurobody.experiments.runs`, :mod:`~neurobody.experiments.results`,
-  :mod:`~neurobody.experiments.cli` -- what they share.
+* :mod:`~neurobody.experiments.runs`, :mod:`~neurobody.experiments.results` -- what they share;
+  :mod:`~neurobody.experiments.cli` -- the one command-line layer: options built from the
+  settings dataclasses and ``--config`` files.
 
 This layer may use ``bodies`` and :mod:`neurobody.analysis`; the core (the rest of
 ``neurobody``) imports neither.

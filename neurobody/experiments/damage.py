@@ -36,7 +36,7 @@ import math
 import statistics
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +52,7 @@ from ..analysis.plotting_damage import DamageTraces, plot_damage_limb_phases, pl
 from ..analysis.plotting_robots import kind_columns
 from ..analysis.robot_stats import Behaviour
 from ..blocks.constants import EPS_STABLE
+from .cli import add_settings_arguments, parse_study, settings_from
 from .results import Result, unsaved
 from .robot_engine import (
     RobotSettings,
@@ -65,7 +66,7 @@ from .robot_engine import (
 )
 from .robot_registry import Robot
 from .robots import robot_parser, robot_settings
-from .runs import new_study, parse_resumable
+from .runs import new_study
 
 __all__ = ["DamageSettings", "DamageStudy", "SystemRecovery", "damage_main", "explore_damage", "plot_damage_figures"]
 
@@ -375,26 +376,14 @@ def damage_main(
     """A damage recipe: :func:`~neurobody.experiments.robots.robot_parser`'s options and the
     damage's (``--limb`` one of ``limbs``, whose joints are damaged), :func:`explore_damage` into a
     new ``--out``, its figures and ``summary.json``; returns the summary."""
-    d = {f.name: f.default for f in fields(DamageSettings)}
     p = robot_parser(robot, doc or __doc__)
     p.set_defaults(out=Path(f"runs/{robot.name}_damage"), duration=1500.0)
     p.add_argument("--limb", choices=list(limbs), default=next(iter(limbs)), help="the damaged limb")
-    p.add_argument("--factor", type=float, default=d["factor"], help="the strength its muscles keep (0: disabled)")
-    p.add_argument("--damage-time", type=float, default=d["time"], help="simulated time of the damage (s)")
-    p.add_argument("--fraction", type=float, default=d["fraction"], help="fraction of E_pre that counts as recovered")
-    p.add_argument("--baseline", type=float, default=d["baseline"], help="seconds averaged for E_pre and the final E")
-    p.add_argument("--hold", type=float, default=None, help="seconds a recovery must last (default: 5 periods)")
-    args, resume = parse_resumable(p, argv)
+    add_settings_arguments(p, DamageSettings, skip=("joints",), options={"time": {"flag": "--damage-time"}})
+    args, resume = parse_study(p, argv)
     out, settings = robot_settings(p, args)
     try:
-        damage = DamageSettings(
-            joints=limbs[args.limb],
-            factor=args.factor,
-            time=args.damage_time,
-            fraction=args.fraction,
-            baseline=args.baseline,
-            hold=args.hold,
-        )
+        damage = settings_from(args, DamageSettings, joints=limbs[args.limb])
         if not damage.time + damage.baseline <= settings.duration:
             raise ValueError(f"--duration {settings.duration} must last --baseline {damage.baseline} after the damage")
     except ValueError as err:

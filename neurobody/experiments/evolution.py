@@ -55,12 +55,13 @@ from tensordict import TensorDict
 from ..analysis.plotting_evolution import GaitPoints, SearchCurve, plot_search_comparison
 from ..analysis.robot_stats import robot_visits
 from ..analysis.search_comparison import performance_in_visits, search_summary
+from .cli import add_settings_arguments, parse_study, recipe_parser, settings_from
 from .episodes import MODES, EpisodeEvaluator, Episodes, SearchLayout
 from .results import Result, unsaved
 from .robot_engine import STEPPING, RobotSettings, calibrated_scale, check_stepping, one_thread, robot_config
 from .robot_registry import Robot
 from .robots import RobotExploration, explore_robot
-from .runs import new_study, parse_resumable
+from .runs import new_study
 
 __all__ = [
     "GENERATIONS_LOG",
@@ -497,29 +498,22 @@ def plot_evolution_figure(result: EvolutionStudy, path: str | Path) -> None:
 def _parse(
     robot: Robot, argv: Sequence[str] | None, doc: str
 ) -> tuple[argparse.Namespace, bool, EvolutionSettings, str | RobotSettings]:
-    d, r = EvolutionSettings(), RobotSettings()
-    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_evolve"), help="output folder (new)")
-    p.add_argument("--mode", choices=MODES, default=d.mode, help="what CMA-ES tunes (module docstring)")
-    p.add_argument("--seeds", type=int, default=d.seeds, help="CMA-ES runs (sharing each generation's batch)")
-    p.add_argument("--seed", type=int, default=d.seed, help="the first run's seed (run s uses seed + s)")
-    p.add_argument("--budget", type=float, default=None, help="simulated s per CMA-ES run (default: the exploration's)")
-    p.add_argument("--episode-periods", type=float, default=d.episode_periods, help="an episode's CPG periods")
-    p.add_argument("--population", type=int, default=None, help="candidates per generation (default 4 + 3 ln d)")
-    p.add_argument("--sigma", type=float, default=d.sigma, help="CMA-ES's initial step (a fraction of a period)")
-    p.add_argument("--weight-range", type=float, nargs=2, default=d.weight_range, help="closed loop's weight bounds")
-    p.add_argument("--good", type=float, default=d.good, help="candidates and visits at or above this E are gaits")
-    p.add_argument("--gait-radius", type=float, default=d.gait_radius, help="gaits closer than this (rad) are one")
-    p.add_argument("--verify-periods", type=float, default=d.verify_periods, help="re-measure each run's best")
-    p.add_argument("--speed-scale", type=float, default=None, help="E per m/s (default: the exploration's)")
-    p.add_argument("--stepping", choices=list(STEPPING), default=d.stepping, help="the neural steps (robots')")
+    p = recipe_parser(doc, f"runs/{robot.name}_evolve")
+    options = {"mode": {"choices": MODES}, "stepping": {"choices": list(STEPPING)}}
+    options["budget"] = {"help": "simulated seconds per CMA-ES run, every episode counted (default: the exploration's)"}
+    add_settings_arguments(p, EvolutionSettings, defaults={"budget": None}, options=options)
     g = p.add_argument_group("the exploration: loaded from --exploration, else run first into OUT/exploration")
     g.add_argument("--exploration", type=Path, default=None, help="a robot exploration's output folder to load")
-    g.add_argument("--exploration-seeds", type=int, default=16, help="systems: half basic, half learning")
-    g.add_argument("--exploration-duration", type=float, default=None, help="its simulated s (default: --budget)")
-    g.add_argument("--checkpoint", type=float, default=r.checkpoint, help="seconds between its replay checkpoints")
-    g.add_argument("--window", type=float, default=r.window, help="seconds of each replayed behaviour")
-    args, resume = parse_resumable(p, argv)
+    add_settings_arguments(
+        g,
+        RobotSettings,
+        only=("seeds", "duration"),
+        prefix="exploration",
+        defaults={"seeds": 16, "duration": None},
+        options={"duration": {"help": "its simulated seconds (default: --budget)"}},
+    )
+    add_settings_arguments(g, RobotSettings, only=("checkpoint", "window"))
+    args, resume = parse_study(p, argv)
     if args.exploration is None and args.budget is None and args.exploration_duration is None:
         p.error("give --budget (or --exploration-duration), or --exploration to load one")
     try:
@@ -537,21 +531,7 @@ def _parse(
                 video=False,
                 stepping=args.stepping,
             )
-        settings = EvolutionSettings(
-            seeds=args.seeds,
-            seed=args.seed,
-            budget=budget,
-            mode=args.mode,
-            episode_periods=args.episode_periods,
-            population=args.population,
-            sigma=args.sigma,
-            weight_range=tuple(args.weight_range),
-            good=args.good,
-            gait_radius=args.gait_radius,
-            verify_periods=args.verify_periods,
-            speed_scale=args.speed_scale,
-            stepping=args.stepping,
-        )
+        settings = settings_from(args, EvolutionSettings, budget=budget)
     except (ValueError, FileNotFoundError) as err:
         p.error(str(err))
     return args, resume, settings, exploration

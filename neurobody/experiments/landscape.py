@@ -45,6 +45,7 @@ __all__ = [
     "LandscapeStudy",
     "MuSweep",
     "describe_landscape",
+    "landscape_lines",
     "landscape_study",
     "mass_radius",
     "plot_figure3",
@@ -310,3 +311,15 @@ def plot_figure3(study: LandscapeStudy, path: Path) -> None:
         f" Lyapunov exponents over the next {f3.lyapunov_periods:g} periods",
         lyapunov=_in_memory(f3.lyapunov, "figure3.lyapunov"),
     )
+
+
+def landscape_lines(study: LandscapeStudy) -> list[str]:
+    """What a landscape study found, as lines to print: Figure 4's converged runs and first
+    clusters; per mu of Figure 3, the mean phase step per revolution and the Lyapunov exponents."""
+    f4, f3 = study.figure4, study.figure3
+    lines = [f"Figure 4: {f4.converged_runs}/{f4.systems} runs converged; clusters:"]
+    lines += [f"  ({c['center'][0]:+.2f}, {c['center'][1]:+.2f})  {c['count']} runs" for c in f4.clusters[:6]]
+    lines.append("Figure 3: mu, mean phase step per revolution (rad), largest Lyapunov exponents (1/s):")
+    for m, step in f3.mean_phase_step_rad.items():
+        lines.append(f"  {m:>5}  {step:6.3f}  " + " ".join(f"{v:+.4f}" for v in f3.lyapunov_per_s[m]))
+    return lines

@@ -80,6 +80,7 @@ from ..analysis.robot_stats import (
 )
 from ..architectures.paper import PRESETS
 from ..blocks.constants import EPS_STABLE
+from .cli import VIDEO_SIZE, add_settings_arguments, checked_settings, parse_study, recipe_parser
 from .results import Result, strict_json, unsaved
 from .robot_engine import (
     STEPPING,
@@ -93,7 +94,7 @@ from .robot_engine import (
     setup_exploration,
 )
 from .robot_registry import Robot
-from .runs import new_study, parse_resumable
+from .runs import new_study
 
 __all__ = [
     "RobotExploration",
@@ -258,61 +259,18 @@ def analyse_run(robot: Robot, folder: Path) -> dict:
 
 # -- the command line ---------------------------------------------------------------------------
 def robot_parser(robot: Robot, doc: str) -> argparse.ArgumentParser:
-    """The robot recipes' command line (:class:`RobotSettings`' options), for a recipe to extend."""
-    d = RobotSettings()
-    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path(f"runs/{robot.name}_explore"), help="output folder (new)")
-    p.add_argument("--seeds", type=int, default=d.seeds, help="systems in the batch: half basic, half learning")
-    p.add_argument("--duration", type=float, default=d.duration, help="simulated seconds of exploration")
-    p.add_argument("--seed", type=int, default=d.seed, help="the first system's seed (system b uses seed + b)")
-    p.add_argument("--tau", type=float, default=robot.tau, help="CPG time constant (s); period = 8.1128 tau")
-    p.add_argument("--control-steps", type=int, default=d.control_steps, help="neural steps of 0.01 s per control step")
-    p.add_argument("--every", type=int, default=d.every, help="record the exploration every this many neural steps")
-    p.add_argument("--checkpoint", type=float, default=d.checkpoint, help="seconds between the replay checkpoints")
-    p.add_argument("--speed-scale", type=float, default=None, help="E per m/s (default: 1 / hand-set gait speed)")
-    p.add_argument("--window", type=float, default=d.window, help="seconds of each replayed behaviour")
-    p.add_argument("--snapshots", type=int, default=d.snapshots, help="snapshots in the snapshot figure")
-    p.add_argument("--video-size", type=str, default="x".join(map(str, d.video_size)), help="frame size WxH")
-    p.add_argument("--frame-every", type=int, default=d.frame_every, help="render every this many control steps")
-    p.add_argument("--no-video", action="store_true", help="skip rendering (frames and MP4)")
-    p.add_argument(
-        "--stroke-filter",
-        type=float,
-        default=None,
-        metavar="PERIODS",
-        help="low-pass E a second time over this many CPG periods before eqs (9)-(10) (default: as printed)",
-    )
-    p.add_argument(
-        "--preset",
-        choices=tuple(PRESETS),
-        default=d.preset,
-        help="the neural readings (default working: every printed value; authors_aspiration: with the authors'"
-        " two-level aspiration)",
-    )
-    p.add_argument(
-        "--stepping",
-        choices=list(STEPPING),
-        default=d.stepping,
-        help="the neural steps: fused into one C++ loop (seconds to compile), eager, or torch.compile'd",
-    )
+    """The robot recipes' command line (:class:`RobotSettings`' fields as options, the CPG time
+    constant the robot's by default), for a recipe to extend."""
+    p = recipe_parser(doc, f"runs/{robot.name}_explore")
+    options = {"video_size": VIDEO_SIZE, "stroke_filter": {"metavar": "PERIODS"}, "preset": {"choices": tuple(PRESETS)}}
+    options["stepping"] = {"choices": list(STEPPING)}
+    add_settings_arguments(p, RobotSettings, defaults={"tau": robot.tau}, options=options)
     return p
 
 
 def robot_settings(p: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[Path, RobotSettings]:
     """The output folder and :class:`RobotSettings` of ``args`` parsed by :func:`robot_parser`'s ``p``."""
-    try:
-        width, height = (int(v) for v in args.video_size.lower().split("x"))
-    except ValueError:
-        p.error(f"--video-size must be WxH, got {args.video_size!r}")
-    names = ("seeds", "duration", "seed", "tau", "control_steps", "every", "checkpoint", "speed_scale", "window")
-    names += ("snapshots", "frame_every", "stepping", "stroke_filter", "preset")
-    try:
-        settings = RobotSettings(
-            **{k: getattr(args, k) for k in names}, video_size=(width, height), video=not args.no_video
-        )
-    except ValueError as err:
-        p.error(str(err))
-    return args.out, settings
+    return args.out, checked_settings(p, args, RobotSettings)
 
 
 def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
@@ -327,7 +285,7 @@ def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None 
         metavar="RUN",
         help="run nothing: compute the statistics of the finished exploration in RUN again (statistics.json)",
     )
-    args, resume = parse_resumable(p, argv)
+    args, resume = parse_study(p, argv)
     if args.analyse is not None:
         found = analyse_run(robot, args.analyse)
         print(f"{robot.name}: statistics of {args.analyse} written to {args.analyse / 'statistics.json'}")

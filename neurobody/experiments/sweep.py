@@ -64,6 +64,7 @@ __all__ = [
     "SweepSettings",
     "batch_config",
     "batches",
+    "configuration_names",
     "explorations",
     "landscapes_and_wander",
     "plot_sweep_figures",
@@ -122,6 +123,12 @@ UNUSED_WITH_MU_HELD = (
 WANDERING_STEP = 0.1
 #: the batches one after the other in this process
 LOCAL = Workers(backend="local")
+
+
+def configuration_names(text: str) -> tuple[str, ...]:
+    """The configurations of a comma-separated list of names (``"all"``: every one of
+    :data:`CONFIGURATIONS`); :class:`SweepSettings` refuses an unknown one."""
+    return tuple(CONFIGURATIONS) if text == "all" else tuple(n.strip() for n in text.split(","))
 
 
 @dataclass(frozen=True)
