@@ -49,15 +49,7 @@ def main(argv: list[str] | None = None) -> dict:
     options = {"out": str(args.out)} | asdict(settings) | {"params": ",".join(settings.params)}
     options |= {"eager": stepping.eager, "threads": args.threads, "workers": args.workers}
     options |= {"ray_address": args.ray_address, "ray_cpus": args.ray_cpus}
-    summary = {
-        "parameters": result.parameters,
-        "terms": result.terms,
-        "objective": result.objective,
-        "start_terms": study.start_terms,
-        "departures": result.departures,
-        "settings": options,
-        "wall_s": study.wall_s,
-    }
+    summary = study.summary(options)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     print("parameters:", json.dumps(result.parameters))
     print("terms:", json.dumps({k: round(v, 4) for k, v in result.terms.items()}))

@@ -83,6 +83,20 @@ class CalibrationStudy:
     start_terms: dict[str, float]
     wall_s: float
 
+    def summary(self, settings: dict[str, Any]) -> dict[str, Any]:
+        """The recipe's ``summary.json``: the parameters found, their terms and objective, the
+        start's terms, the departures, ``settings`` (the command line) and the wall time."""
+        r = self.result
+        return {
+            "parameters": r.parameters,
+            "terms": r.terms,
+            "objective": r.objective,
+            "start_terms": self.start_terms,
+            "departures": r.departures,
+            "settings": settings,
+            "wall_s": self.wall_s,
+        }
+
 
 def calibration_study(
     settings: CalibrationSettings,
