@@ -19,12 +19,12 @@ The closed loop runs in these modes:
 
 - ``eager``: the neural steps in torch, the body (its default, ``"native"`` backend) advanced
   from Python between control steps;
-- ``fused`` (the robot recipes' default): ``Simulator(compile="fused")`` with the native backend,
+- ``fused`` (the robot recipes' default): ``Simulator(stepping="fused")`` with the native backend,
   the neural steps and the physics of many control steps in one call of one C++ loop
   (:class:`~neurobody.fused.Coupling`), the systems split over the body's threads;
 - ``fused-batch``: the fused neural step with the ``"batch"`` backend, so that the body advances
   from Python after each control step's call (the default before the co-simulation was fused);
-- ``compiled`` (``--compile``): ``Simulator(compile=True)``, torch.compile of the neural chunk.
+- ``compiled`` (``--compile``): ``Simulator(stepping="unrolled")``, torch.compile of the neural chunk.
 
 Each compiled mode is printed with its compile time (the first simulated second). ``--profile``
 prints where the default closed loop's time goes at batch 32 (cProfile). Torch runs with one
@@ -79,7 +79,7 @@ class RawStepping:
 class ClosedLoop:
     """The full architecture around ``make(batch)``, run on from where it stopped."""
 
-    def __init__(self, make, batch: int, compile: bool | str = False, backend: str = "native", piece: float = 1.0):
+    def __init__(self, make, batch: int, stepping: str = "eager", backend: str = "native", piece: float = 1.0):
         body = make(batch=batch, body_kwargs={"backend": backend})
         self.piece = piece
         learning = torch.ones(batch, dtype=torch.float64)
@@ -95,12 +95,12 @@ class ClosedLoop:
             control_steps=CONTROL_STEPS,
             body=body,
             progress=False,
-            compile=compile,
+            stepping=stepping,
         )
         self.body = body
         start = time.perf_counter()
         self.run = self.sim.run(circuit.initial_state(batch), 1.0)
-        self.first_second = time.perf_counter() - start  # with compile=True: mostly compiling
+        self.first_second = time.perf_counter() - start  # compiled: mostly compiling
 
     def rate(self, seconds: float) -> float:
         """Physics steps per second over about ``seconds`` (whole pieces of simulated time)."""
@@ -161,23 +161,23 @@ def main() -> None:
     print(f"torch {torch.__version__}, mujoco {mujoco.__version__}, 1 torch thread, {os.cpu_count()} CPUs")
     makers = {"swimmer": swimmer_body, "quadruped": quadruped_body}
     settings = {
-        "eager": (False, "native"),
+        "eager": ("eager", "native"),
         "fused": ("fused", "native"),
         "fused-batch": ("fused", "batch"),
-        "compiled": (True, "native"),
+        "compiled": ("unrolled", "native"),
     }
     modes = args.modes.split(",") + (["compiled"] if args.compile else [])
     for name, make in ((n, makers[n]) for n in args.bodies.split(",")):
         for batch in (int(b) for b in args.batches.split(",")):
             line, raw = f"{name:9s} B={batch:2d}", None
             for mode in modes:
-                compile, backend = settings[mode]
-                loop = ClosedLoop(make, batch, compile=compile, backend=backend, piece=args.piece)
+                stepping, backend = settings[mode]
+                loop = ClosedLoop(make, batch, stepping=stepping, backend=backend, piece=args.piece)
                 if raw is None:
                     raw = RawStepping(loop.body.model, batch, round(CONTROL_STEPS * DT / loop.body.physics_dt))
                 found = compare(raw, loop, args.rounds, args.seconds)
                 line += f"  | {mode} {found['loop'] / 1e3:6.1f} k steps/s ratio {found['ratio']:.2f}"
-                if compile:
+                if stepping != "eager":
                     line += f" (first second {loop.first_second:.0f} s)"
                 if args.profile and batch == 32 and mode == "fused":
                     profiled = profile(loop, 2.0)

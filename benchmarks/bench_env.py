@@ -2,7 +2,7 @@
 
 The paper's mass-spring circuit (Figure 1, learning on) at batch 64 as
 :class:`~neurobody.envs.CircuitEnv` with the CPGs' ``z`` as the action and 10 RK4 steps per
-environment step, against :class:`~neurobody.simulator.Simulator` (``compile="fused"``) on the
+environment step, against :class:`~neurobody.simulator.Simulator` (``stepping="fused"``) on the
 same circuit and batch, both in system-steps per second; and a 100-step ``Simulator.run``
 against a 100,000-step one (a run's fixed cost per call). The two sides of each ratio alternate
 in short rounds, so that a shared machine's load hits both alike; the ratio is the median.
@@ -69,10 +69,10 @@ def main() -> None:
             circuit(b), "cpg.z", OBSERVED, "performance.E", batch=b, dt=DT, control_steps=k, fused=False
         )
     c = circuit(b)
-    sim = Simulator(c, DT, record=["performance.E"], every=100, chunk=5000, compile="fused", progress=False)
+    sim = Simulator(c, DT, record=["performance.E"], every=100, chunk=5000, stepping="fused", progress=False)
     state = c.initial_state(b)
     small = circuit(8)
-    short_sim = Simulator(small, DT, record=["performance.E"], every=100, chunk=5000, compile="fused", progress=False)
+    short_sim = Simulator(small, DT, record=["performance.E"], every=100, chunk=5000, stepping="fused", progress=False)
     short_state = small.initial_state(8)
     # compile and warm up every path
     for env in envs.values():

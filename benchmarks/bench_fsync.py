@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> dict:
         record=RECORD,
         every=100,
         chunk=5000,
-        compile="fused",
+        stepping="fused",
         checkpoint_seconds=args.checkpoint_seconds,
         progress=False,
     )

@@ -69,15 +69,16 @@ class Stepper:
         phases = torch.zeros(batch, 3, dtype=torch.float64)
         phases[:, 1:] = torch.linspace(-3, 3, 2 * batch, dtype=torch.float64).reshape(batch, 2)
         circuit = massspring_circuit(PaperConfig(dt=DT, learning=learning), initial_phase=phases)
-        compile_arg = "fused" if mode.startswith("fused") else "cpp_wrapper"
+        # the benchmark's modes: fused (and fused1, one thread), loop (inductor's compiled
+        # while_loop) and unrolled (torch.compile'd unrolled chunks)
+        stepping = {"loop": "compiled", "unrolled": "unrolled"}.get(mode, "fused")
         self.sim = Simulator(
             circuit,
             DT,
             record=RECORD,
             every=EVERY,
             chunk={"unrolled": chunk, "fused": LOOP_CHUNK}.get(mode, EVERY),
-            compile=compile_arg,
-            loop=mode == "loop",
+            stepping=stepping,
             progress=False,
             threads=threads,
         )

@@ -23,7 +23,7 @@ is written here from those flattened equations, in the numba loop's flat state l
 - ``brian2-ieee``: the same compiled with the fused step's flags (``neurobody.fused.build.CXXFLAGS``:
   no fast-math, no contraction into fused multiply-adds), which keep results reproducible.
 
-Beside them, measured in the same run: the fused step (``Simulator(compile="fused")``, the
+Beside them, measured in the same run: the fused step (``Simulator(stepping="fused")``, the
 recipes' default, compiled cold into an empty cache) and the hand-written numba loop. Everything
 on one thread. For each batch: system-steps per second (best over ``--rounds`` rounds; the ratio
 to the fused step is the median of the per-round ratios, so that a shared machine's changing
@@ -119,14 +119,14 @@ class Fused:
         circuit = massspring_circuit(PaperConfig(dt=DT), initial_phase=phases(batch))
         self.state0 = circuit.initial_state(batch)
         self.batch = batch
-        agree = Simulator(circuit, DT, every=AGREE_STEPS, chunk=AGREE_STEPS, compile="fused", progress=False)
+        agree = Simulator(circuit, DT, every=AGREE_STEPS, chunk=AGREE_STEPS, stepping="fused", progress=False)
         times = []
         for _ in range(2):  # the first call compiles (cold), the second only steps
             start = time.perf_counter()
             self.agreed = agree.run(self.state0, AGREE_STEPS * DT)
             times.append(time.perf_counter() - start)
         self.compile_s = times[0] - times[1]
-        self.sim = Simulator(circuit, DT, every=steps, chunk=steps, compile="fused", progress=False)
+        self.sim = Simulator(circuit, DT, every=steps, chunk=steps, stepping="fused", progress=False)
         self.run, self.steps = self.agreed, steps
         self.rate()  # the timing simulator's first call (its chunk length's first)
 

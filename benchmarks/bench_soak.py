@@ -2,7 +2,7 @@
 
 The figure is 1e6 simulated seconds (1e8 RK4 steps at dt = 0.01) of the explore recipe's
 recording (every 100 steps); ``--seconds`` sets the length, so a shorter soak can be run on a
-busy machine. The run uses the fused step (``compile="fused"``, the recipes' default;
+busy machine. The run uses the fused step (``stepping="fused"``, the recipes' default;
 ``--eager`` for the eager path, about 5 ms a step) and saves a checkpoint every
 ``--checkpoint-seconds`` of wall time, as a long recipe run does.
 
@@ -97,8 +97,7 @@ def main(argv: list[str] | None = None) -> dict:
         record=RECORD,
         every=args.every,
         chunk=args.every,
-        compile=False if args.eager else "fused",
-        loop=not args.eager,
+        stepping="loop" if args.eager else "fused",
         checkpoint_seconds=args.checkpoint_seconds,
         progress=False,
     )

@@ -6,7 +6,7 @@ steps/s and the ratio to numba (the engine's bars: one system >= 1/80 of numba, 
 >= 0.6). Machines here are shared and noisy: compare ratios, not absolute rates.
 
     python benchmarks/bench_step.py                      # the fused step, eager too
-    python benchmarks/bench_step.py --modes cpp_wrapper  # inductor's compiled chunks (C++ wrapper)
+    python benchmarks/bench_step.py --modes compiled  # inductor's compiled loop (C++ wrapper)
     python benchmarks/bench_step.py --modes eager --steps 500
 """
 
@@ -47,10 +47,9 @@ def torch_rate(batch: int, steps: int, dt: float, mode: str, chunk: int, repeats
     phases = torch.zeros(batch, 3, dtype=torch.float64)
     phases[:, 1:] = torch.linspace(-3, 3, 2 * batch, dtype=torch.float64).reshape(batch, 2)
     circuit = massspring_circuit(PaperConfig(dt=dt), initial_phase=phases)
-    compile_arg = {"eager": False, "compile": True, "cpp_wrapper": "cpp_wrapper", "fused": "fused"}[mode]
     # the fused step runs a chunk of any length in one call: one call per timed repeat
     chunk = steps if mode == "fused" else chunk
-    sim = Simulator(circuit, dt, every=steps, chunk=chunk, compile=compile_arg, progress=False)
+    sim = Simulator(circuit, dt, every=steps, chunk=chunk, stepping=mode, progress=False)
     state = circuit.initial_state(batch)
     t0 = time.perf_counter()
     state = sim.run(state, chunk * dt).state
@@ -65,7 +64,11 @@ def torch_rate(batch: int, steps: int, dt: float, mode: str, chunk: int, repeats
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--modes", default="fused,eager", help="comma list of eager, compile, cpp_wrapper, fused")
+    p.add_argument(
+        "--modes",
+        default="fused,eager",
+        help="comma list of stepping modes (neurobody.stepping): eager, loop, unrolled, compiled, fused",
+    )
     p.add_argument("--steps", type=int, default=2000, help="steps per timed repeat (compiled modes)")
     p.add_argument("--chunk", type=int, default=4, help="steps per compiled call")
     p.add_argument("--threads", type=int, default=1, help="torch threads (numba runs on one)")

@@ -1,15 +1,16 @@
 """Run a circuit for a duration: fixed-step integration, discrete updates, events, recording.
 
 The hot path is a *chunk*: many steps advanced by one call of a pure tensor function, so Python
-overhead is paid per chunk, not per step, and the chunk can be compiled with ``torch.compile``
-(``compile=True``). Two chunk functions: :meth:`Simulator.advance` unrolls its steps (the compiled
-graph, and the compile time, grow with the chunk), :meth:`Simulator.advance_loop` runs them in a
-``while_loop`` (one step is compiled, and a chunk of any length runs inside one compiled call).
-The fast path of long runs, ``compile="fused"``, replaces the latter by one C++ loop over systems
-and steps generated from the traced step (:class:`~neurobody.fused.FusedStepper`), with the same
-results and event slots. Between chunks the simulator takes the samples that are due, collects
-events, checks that the state is finite, updates the progress bar, and every
-``checkpoint_seconds`` saves the state and events of a streamed run.
+overhead is paid per chunk, not per step. How a chunk is stepped is the simulator's ``stepping``
+mode (:mod:`neurobody.stepping`): :meth:`Simulator.advance` unrolls its steps (``"eager"``, and
+``"unrolled"`` compiled with ``torch.compile``, whose graph and compile time grow with the chunk),
+:meth:`Simulator.advance_loop` runs them in a ``while_loop`` (``"loop"``, and ``"compiled"``: one
+step compiled, a chunk of any length inside one compiled call). The fast path of long runs,
+``"fused"``, replaces the latter by one C++ loop over systems and steps generated from the traced
+step (:class:`~neurobody.fused.FusedStepper`), with the same results and event slots. Between
+chunks the simulator takes the samples that are due, collects events, checks that the state is
+finite, updates the progress bar, and every ``checkpoint_seconds`` saves the state and events of
+a streamed run.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from .circuit import Circuit, PortRef, batch_of
 from .fused import Coupling, FusedStepper, FusionError
 from .integrators import get_integrator
 from .recording import Recorder, Run, largest_divisor_at_most, n_samples
+from .stepping import Mode, mode_of
 from .versioning import RunMismatchError, circuit_hash, differences
 
 __all__ = ["Simulator", "SimulationError"]
@@ -43,6 +45,16 @@ MAX_SAMPLES_PER_CALL = 64
 #: a fused call keeps ``event_slots`` events of each kind per this many steps (or per sample, where
 #: it takes several), so that a long chunk does not overflow its slots and step again eagerly
 FUSED_SLOT_STEPS = 1000
+
+
+#: each requested mode as (what compiles the chunk, whether it is looped)
+_PATHS = {
+    Mode.EAGER: (False, False),
+    Mode.LOOP: (False, True),
+    Mode.UNROLLED: (True, False),
+    Mode.COMPILED: ("cpp_wrapper", True),
+    Mode.FUSED: ("fused", True),
+}
 
 
 class SimulationError(RuntimeError):
@@ -65,20 +77,19 @@ class Simulator:
         every: sample every ``every`` steps (the initial state is sample 0).
         chunk: at most this many steps per call of the stepping function; the chunk used is the
             largest divisor of ``every`` not above it, so samples fall on chunk ends. With
-            ``compile="fused"`` and no body, a chunk longer than ``every`` is a multiple of it
+            ``stepping="fused"`` and no body, a chunk longer than ``every`` is a multiple of it
             instead (``chunk // every`` samples taken inside each call of the C++ loop, at most
             :data:`MAX_SAMPLES_PER_CALL`), so that the Python between calls is paid once per
             that many samples.
-        compile: compile the chunk with ``torch.compile`` (worth it for long runs; the first
-            call takes a while). ``"cpp_wrapper"`` also turns on inductor's C++ wrapper (with
-            ``loop`` it keeps the whole loop in C++). ``"fused"``: the fast path of long runs,
-            the step lowered to one C++ loop over systems and steps (:mod:`neurobody.fused`;
-            implies ``loop``); a step it cannot lower runs as ``loop=True,
-            compile="cpp_wrapper"`` with a warning naming why.
-        loop: run each chunk as a ``while_loop`` of single steps (:meth:`advance_loop`) instead of
-            unrolling it: compile time no longer grows with ``chunk``, so ``chunk`` can be as
-            large as ``every``. Events are kept in ``event_slots`` slots per system and chunk; a
-            chunk with more events is stepped again unrolled, so none is lost.
+        stepping: the mode (:mod:`neurobody.stepping`): ``"eager"`` (the default), ``"loop"``,
+            ``"unrolled"``, ``"compiled"`` or ``"fused"`` (the fast path of long runs: the step
+            lowered to one C++ loop over systems and steps, :mod:`neurobody.fused`). A looped
+            mode runs each chunk as a ``while_loop`` of single steps (:meth:`advance_loop`):
+            compile time no longer grows with ``chunk``, so ``chunk`` can be as large as
+            ``every``; events are kept in ``event_slots`` slots per system and chunk, and a chunk
+            with more events is stepped again unrolled, so none is lost. A mode that cannot run
+            falls back (:data:`~neurobody.stepping.FALLBACK`) with a warning naming why;
+            :attr:`stepping` is the mode that runs and :attr:`fallbacks` says how it got there.
         event_slots: events of one kind a system can have in one looped chunk (a fused chunk:
             per :data:`FUSED_SLOT_STEPS` steps, or per sample where a call takes several).
         progress: show a progress bar.
@@ -90,7 +101,7 @@ class Simulator:
             step under the command the held body reads. ``every`` must be a multiple of
             ``control_steps``. A streamed run's checkpoints save the body's state too (where it has
             ``get_state``/``set_state``), so that :meth:`resume` continues it. With
-            ``compile="fused"`` and a body that has C entry points
+            ``stepping="fused"`` and a body that has C entry points
             (:meth:`~neurobody.body.ExternalBody.compiled`, e.g. a MuJoCo body's ``"native"``
             backend), one call of the C++ loop runs ``chunk // every`` samples' worth of
             control steps (at most :data:`MAX_SAMPLES_PER_CALL`), the body's physics
@@ -109,13 +120,12 @@ class Simulator:
         record: Iterable[str] = (),
         every: int = 1,
         chunk: int = 50,
-        compile: bool | str = False,
+        stepping: str | Mode = Mode.EAGER,
         progress: bool = True,
         checkpoint_seconds: float = 60.0,
         body: ExternalBody | None = None,
         body_block: str = "body",
         control_steps: int | None = None,
-        loop: bool = False,
         event_slots: int = 4,
         threads: int | None = None,
     ) -> None:
@@ -142,15 +152,14 @@ class Simulator:
         self.chunk = largest_divisor_at_most(self.every, int(chunk))
         self.progress = progress
         self.checkpoint_seconds = float(checkpoint_seconds)
-        self.compile = compile
-        if compile not in (False, True, "cpp_wrapper", "fused"):
-            raise ValueError(f"compile must be False, True, 'cpp_wrapper' or 'fused', got {compile!r}")
-        self.loop = bool(loop) or compile == "fused"
+        #: the mode asked for; what runs is :attr:`stepping`
+        self.requested = mode_of(stepping)
+        self._compile, self._loop = _PATHS[self.requested]
         self.event_slots = int(event_slots)
         self._requested_chunk = int(chunk)
         #: samples per call of the fused step (1: one at a chunk's end when due)
         self._samples_per_call = 1
-        if compile == "fused" and body is None and int(chunk) > self.every:
+        if self.requested is Mode.FUSED and body is None and int(chunk) > self.every:
             self._samples_per_call = min(int(chunk) // self.every, MAX_SAMPLES_PER_CALL)
             self.chunk = self._samples_per_call * self.every
         self._compiled = None
@@ -185,7 +194,7 @@ class Simulator:
                     f"control_steps must be >= 1 and divide every={self.every}, got control_steps={control_steps}"
                 )
             self.chunk = int(control_steps)
-            if compile == "fused":
+            if self.requested is Mode.FUSED:
                 self._coupled_steps = min(max(1, int(chunk) // self.every), MAX_SAMPLES_PER_CALL) * self.every
 
     # -- the pure stepping functions ------------------------------------------------------------
@@ -286,14 +295,20 @@ class Simulator:
         finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
         return yc, yd, events_out, samples, finite
 
-    def _fall_back(self, reason: str, to: bool | str) -> None:
-        """Step on a slower path from now on, with one warning naming ``reason``: ``to`` is
-        ``"cpp_wrapper"`` (inductor's compiled loop) or ``False`` (eager stepping, which always
-        works)."""
-        path = "with loop=True, compile='cpp_wrapper'" if to else "eagerly (compile=False)"
-        warnings.warn(f"{reason}; stepping {path} instead", stacklevel=4)
-        self.fallbacks.append(f"{self.compile} -> {to}: {reason}")
-        self.compile, self._compiled = to, None
+    @property
+    def stepping(self) -> Mode:
+        """The mode that steps now: the one asked for, or where it fell back to."""
+        if self._compile == "fused":
+            return Mode.FUSED_BODY if self._coupled is not None and self._coupled_steps else Mode.FUSED
+        if self._compile:
+            return Mode.COMPILED if self._compile == "cpp_wrapper" else Mode.UNROLLED
+        return Mode.LOOP if self._loop else Mode.EAGER
+
+    def _fall_back(self, reason: str, to: Mode) -> None:
+        """Step on the slower mode ``to`` from now on, with one warning naming ``reason``."""
+        warnings.warn(f"{reason}; stepping {to} instead", stacklevel=4)
+        self.fallbacks.append(f"{self.stepping} -> {to}: {reason}")
+        (self._compile, self._loop), self._compiled = _PATHS[to], None
         self._coupled_steps = 0
         if self._samples_per_call > 1:
             self.chunk = largest_divisor_at_most(self.every, self._requested_chunk)
@@ -309,14 +324,18 @@ class Simulator:
                 raise
             lines = [line.strip() for line in str(error).splitlines() if line.strip()]
             self._fall_back(
-                f"torch.compile failed on this circuit ({type(error).__name__}: {' '.join(lines[:3])})", False
+                f"torch.compile failed on this circuit ({type(error).__name__}: {' '.join(lines[:3])})",
+                Mode.LOOP if self._loop else Mode.EAGER,
             )
-            return (self.advance_loop if self.loop else self.advance)(*args)
+            return (self.advance_loop if self._loop else self.advance)(*args)
 
     def _advance_fn(self, n: int, yc: Tensor, yd: Tensor):
-        if self.compile and self._grad:
-            self._fall_back(f"{', '.join(self._grad)} require(s) a gradient, which only eager stepping gives", False)
-        if self.compile == "fused" and not (self._compiled is not None and self._compiled.fits(yc, yd)):
+        if self._compile and self._grad:
+            self._fall_back(
+                f"{', '.join(self._grad)} require(s) a gradient, which only eager stepping gives",
+                Mode.LOOP if self._loop else Mode.EAGER,
+            )
+        if self._compile == "fused" and not (self._compiled is not None and self._compiled.fits(yc, yd)):
             try:
                 self._compiled = FusedStepper(
                     self.step,
@@ -332,11 +351,11 @@ class Simulator:
                     threads=self.threads,
                 )
             except FusionError as error:
-                self._fall_back(str(error), "cpp_wrapper")
-        if self.loop:
-            if not self.compile:
+                self._fall_back(str(error), Mode.COMPILED)
+        if self._loop:
+            if not self._compile:
                 return self.advance_loop
-        elif not self.compile or n != self.chunk:
+        elif not self._compile or n != self.chunk:
             return self.advance
         if self._compiled is None:
             # dynamo keeps its compiled graphs per code object, so every circuit compiled in one
@@ -345,8 +364,8 @@ class Simulator:
             torch._dynamo.config.accumulated_recompile_limit = max(
                 torch._dynamo.config.accumulated_recompile_limit, 4096
             )
-            options = {"cpp_wrapper": True} if self.compile == "cpp_wrapper" else None
-            fn = self.advance_loop if self.loop else self.advance
+            options = {"cpp_wrapper": True} if self._compile == "cpp_wrapper" else None
+            fn = self.advance_loop if self._loop else self.advance
             self._compiled = torch.compile(fn, dynamic=False, options=options)
         return self._compiled
 
@@ -380,7 +399,7 @@ class Simulator:
                 )
             except FusionError as error:
                 warnings.warn(f"{error}; the body advances between fused neural steps instead", stacklevel=3)
-                self.fallbacks.append(f"fused with the body inside -> fused: {error}")
+                self.fallbacks.append(f"{Mode.FUSED_BODY} -> {Mode.FUSED}: {error}")
                 self._coupled_steps = 0
                 return None
         return self._coupled
@@ -439,7 +458,7 @@ class Simulator:
         t_start = t0 + done * self.dt
         t = torch.tensor(t_start, dtype=torch.float64)
         self._held_command = None
-        if self.loop:
+        if self._loop:
             advance = self._advance_fn(n, yc, yd)
             fused = isinstance(advance, FusedStepper)
             steps = torch.tensor(n, dtype=torch.int64)
@@ -459,7 +478,7 @@ class Simulator:
                 happened = {name: e for (name, e), m in zip(events.items(), most, strict=True) if m}
                 return yc_new, yd_new, self._loop_rows(happened, yc.shape[-1]), read, finite
             # more events than slots in this chunk: step it again unrolled, so that none is lost
-        unrolled = self.advance if self.loop else self._advance_fn(n, yc, yd)
+        unrolled = self.advance if self._loop else self._advance_fn(n, yc, yd)
         if self._samples_per_call == 1:
             yc_new, yd_new, events, finite = self._call(unrolled, yc, yd, t, n)
             return yc_new, yd_new, self._unrolled_rows(events), None, finite
@@ -638,9 +657,8 @@ class Simulator:
             "method": self.method,
             "every": self.every,
             "chunk": self.chunk,
-            "compile": str(self.compile),
+            "stepping": str(self.stepping),
             "fallbacks": list(self.fallbacks),
-            "loop": self.loop,
             "event_slots": self.event_slots,
             "t0": t0,
             "duration": duration,
@@ -761,9 +779,9 @@ class Simulator:
             specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
             self._probed[yc.dtype, yc.device] = specs
         self._event_specs = self._probed[yc.dtype, yc.device]
-        if self.compile:
-            # compile now, before the run's description is written, so that it names the path
-            # that runs: a step that cannot be fused runs as compile="cpp_wrapper", one that
+        if self._compile:
+            # compile now, before the run's description is written, so that it names the mode
+            # that runs: a step that cannot be fused runs "compiled", one that
             # torch.compile fails on eagerly (a probe chunk, whose result is dropped)
             if self._coupled_steps and self.body.compiled(self.chunk * self.dt) is not None:
                 self._coupled_stepper(yc, yd)  # the co-simulation's fallback, too, is in the meta
@@ -772,7 +790,7 @@ class Simulator:
                 advance.refresh()  # the run's circuit.to() may have replaced buffers
             elif advance is self._compiled:
                 t = torch.tensor(t0, dtype=torch.float64)
-                self._call(advance, yc, yd, t, torch.tensor(self.chunk) if self.loop else self.chunk)
+                self._call(advance, yc, yd, t, torch.tensor(self.chunk) if self._loop else self.chunk)
         return {name: spec[0] for name, spec in self._event_specs.items()}
 
     def _fail(

@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict:
     result = study.result
     # the command line, as the summary has always kept it
     options = {"out": str(args.out)} | asdict(settings) | {"params": ",".join(settings.params)}
-    options |= {"eager": stepping.eager, "threads": args.threads, "workers": args.workers}
+    options |= {"stepping": stepping.mode, "threads": args.threads, "workers": args.workers}
     options |= {"ray_address": args.ray_address, "ray_cpus": args.ray_cpus}
     summary = study.summary(options)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))

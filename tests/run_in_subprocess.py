@@ -134,7 +134,7 @@ def robot_simulator(robot: str, fused: bool = True, checkpoint_seconds: float = 
         every=10,
         control_steps=ROBOT_CONTROL,
         body=body,
-        compile="fused" if fused else False,
+        stepping="fused" if fused else "eager",
         checkpoint_seconds=checkpoint_seconds,
         progress=False,
     )

@@ -184,10 +184,10 @@ def test_authors_preset_fused_equals_eager():
     circuit = massspring_circuit(config, initial_phase=torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0]]))
     record = ["controller.mu", "controller.E_min", "performance.E", "plasticity.bias", "phase.phi"]
     runs = [
-        Simulator(circuit, 0.02, record=record, every=25, chunk=50, compile=c, progress=False).run(
+        Simulator(circuit, 0.02, record=record, every=25, chunk=50, stepping=c, progress=False).run(
             circuit.initial_state(2), 30.0
         )
-        for c in (False, "fused")
+        for c in ("eager", "fused")
     ]
     eager, fused = runs
     assert len(eager.events["phase.phase"]) >= 6

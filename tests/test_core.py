@@ -158,10 +158,10 @@ def test_select_takes_part_of_a_batch_as_a_run():
         run.select(2, 2)
 
 
-@pytest.mark.parametrize("loop", [False, True])
-def test_nonfinite_state_stops_the_run_and_keeps_the_records(tmp_path, loop):
+@pytest.mark.parametrize("stepping", ["eager", "loop"])
+def test_nonfinite_state_stops_the_run_and_keeps_the_records(tmp_path, stepping):
     circuit = Circuit({"boom": Exploder(), "osc": Oscillator()}, constants={"osc.f": 0.0})
-    sim = Simulator(circuit, dt=0.01, record=["osc.q"], every=5, chunk=5, progress=False, loop=loop)
+    sim = Simulator(circuit, dt=0.01, record=["osc.q"], every=5, chunk=5, progress=False, stepping=stepping)
     with pytest.raises(SimulationError, match=r"boom\.y.*batch element\(s\) \[0, 1\]") as info:
         sim.run(circuit.initial_state(2), 3.0, out_dir=tmp_path / "run")
     saved = Run.load(tmp_path / "run")
@@ -189,17 +189,17 @@ def test_float32_is_selectable():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("loop, compile", [(False, True), (True, "cpp_wrapper")])
-def test_compiled_chunks_equal_eager_steps(loop, compile):
+@pytest.mark.parametrize("mode, eager", [("unrolled", "eager"), ("compiled", "loop")])
+def test_compiled_chunks_equal_eager_steps(mode, eager):
     """The stepping compiles, unrolled and looped (kept to a small circuit: compiling the
     paper's takes a minute or more); compiled kernels may round differently (fused
     multiply-adds), so agreement is to 1e-12, and the events are the same."""
     circuit = _three_counters()
     runs = [
-        Simulator(circuit, dt=0.01, record=["osc.q"], every=40, chunk=40, compile=c, loop=loop, progress=False).run(
+        Simulator(circuit, dt=0.01, record=["osc.q"], every=40, chunk=40, stepping=s, progress=False).run(
             circuit.initial_state(3), 16.0
         )
-        for c in (False, compile)
+        for s in (eager, mode)
     ]
     torch.testing.assert_close(runs[1].records["osc", "q"], runs[0].records["osc", "q"], rtol=0, atol=1e-12)
     assert torch.equal(runs[1].events["count.up"].batch, runs[0].events["count.up"].batch)
@@ -236,13 +236,13 @@ def test_looped_chunks_equal_unrolled_chunks_bit_for_bit(every, slots):
         Simulator(
             circuit, dt=0.01, record=["osc.q", "count.count"], every=every, chunk=every, progress=False, **kw
         ).run(circuit.initial_state(3), 30.0)
-        for kw in ({}, {"loop": True, "event_slots": slots})
+        for kw in ({}, {"stepping": "loop", "event_slots": slots})
     ]
     _assert_runs_identical(*runs)
     assert len(runs[0].events["count.up"].of(2)) == 33  # 7 / (2 pi) crossings per second, over 30 s
-    assert runs[1].meta["loop"] is True
+    assert runs[1].meta["stepping"] == "loop"
 
 
 def test_event_slots_must_be_positive():
     with pytest.raises(ValueError, match="event_slots"):
-        Simulator(_three_counters(), dt=0.01, loop=True, event_slots=0)
+        Simulator(_three_counters(), dt=0.01, stepping="loop", event_slots=0)

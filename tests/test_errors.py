@@ -220,8 +220,12 @@ BAD_INPUT = {
     "dt NaN": (lambda: _sim(dt=math.nan), ValueError, r"dt must be > 0, got nan"),
     "every below 1": (lambda: _sim(every=0), ValueError, r"every and chunk must be >= 1, got every=0"),
     "chunk below 1": (lambda: _sim(chunk=0), ValueError, r"every and chunk must be >= 1, got every=1, chunk=0"),
-    "event slots below 1": (lambda: _sim(loop=True, event_slots=0), ValueError, r"event_slots must be >= 1, got 0"),
-    "fused threads below 1": (lambda: _sim(compile="fused", threads=0), ValueError, r"threads must be >= 1, got 0"),
+    "event slots below 1": (
+        lambda: _sim(stepping="loop", event_slots=0),
+        ValueError,
+        r"event_slots must be >= 1, got 0",
+    ),
+    "fused threads below 1": (lambda: _sim(stepping="fused", threads=0), ValueError, r"threads must be >= 1, got 0"),
     "checkpoint interval negative": (
         lambda: _sim(checkpoint_seconds=-1.0),
         ValueError,

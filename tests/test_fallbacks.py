@@ -30,8 +30,8 @@ def _circuit() -> Circuit:
     )
 
 
-def _run(circuit: Circuit, compile, duration: float = 2.0, **kw):
-    sim = Simulator(circuit, 0.01, record=RECORD, every=10, chunk=20, compile=compile, **kw)
+def _run(circuit: Circuit, stepping, duration: float = 2.0, **kw):
+    sim = Simulator(circuit, 0.01, record=RECORD, every=10, chunk=20, stepping=stepping, **kw)
     return sim.run(circuit.initial_state(2), duration, progress=False)
 
 
@@ -64,31 +64,32 @@ def test_unfusable_and_uncompilable_falls_back_to_eager(no_fusion, no_inductor):
         run = _run(circuit, "fused")
     messages = [str(w.message) for w in caught if "stepping" in str(w.message)]
     assert len(messages) == 2, messages
-    assert "aten.forced.default; stepping with loop=True, compile='cpp_wrapper' instead" in messages[0]
-    assert "torch.compile failed" in messages[1] and "stepping eagerly (compile=False) instead" in messages[1]
-    assert run.meta["compile"] == "False"  # the run says what ran, and how it got there
-    assert [f.split(":")[0] for f in run.meta["fallbacks"]] == ["fused -> cpp_wrapper", "cpp_wrapper -> False"]
-    assert_runs_close(_run(circuit, False, loop=True), run, atol=0)
+    assert "aten.forced.default; stepping compiled instead" in messages[0]
+    assert "torch.compile failed" in messages[1] and "stepping loop instead" in messages[1]
+    assert run.meta["stepping"] == "loop"  # the run says what ran, and how it got there
+    assert [f.split(":")[0] for f in run.meta["fallbacks"]] == ["fused -> compiled", "compiled -> loop"]
+    assert_runs_close(_run(circuit, "loop"), run, atol=0)
 
 
-@pytest.mark.parametrize("loop", [False, True])
-def test_a_failing_torch_compile_steps_eagerly(no_inductor, loop):
+@pytest.mark.parametrize("mode, slower", [("unrolled", "eager"), ("compiled", "loop")])
+def test_a_failing_torch_compile_steps_eagerly(no_inductor, mode, slower):
     circuit = _circuit()
-    with pytest.warns(UserWarning, match="torch.compile failed on this circuit"):
-        run = _run(circuit, True, loop=loop)
-    assert_runs_close(_run(circuit, False, loop=loop), run, atol=0)
+    with pytest.warns(UserWarning, match=f"torch.compile failed on this circuit.*stepping {slower} instead"):
+        run = _run(circuit, mode)
+    assert run.meta["stepping"] == slower
+    assert_runs_close(_run(circuit, slower), run, atol=0)
 
 
 def test_the_co_simulation_falls_back_down_to_eager(no_fusion, no_inductor):
     runs = []
-    for compile in ("fused", False):
+    for stepping in ("fused", "eager"):
         body = arm(batch=2)
         circuit = Circuit(
             {"matsuoka": Matsuoka(4), "body": HeldBody.like(body)},
             ["matsuoka.y -> body.command", "body.length -> matsuoka.feedback"],
         )
-        sim = Simulator(circuit, 0.01, record=["matsuoka.y"], every=10, control_steps=2, body=body, compile=compile)
-        with pytest.warns(UserWarning) if compile else contextlib.nullcontext():
+        sim = Simulator(circuit, 0.01, record=["matsuoka.y"], every=10, control_steps=2, body=body, stepping=stepping)
+        with pytest.warns(UserWarning) if stepping == "fused" else contextlib.nullcontext():
             runs.append(sim.run(circuit.initial_state(2), 1.0, progress=False))
         body.close()
     assert_runs_close(runs[1], runs[0], atol=0)
@@ -100,6 +101,6 @@ def test_a_circuit_without_discrete_state_compiles_in_a_loop():
     circuit = _circuit()
     with warnings.catch_warnings():
         warnings.filterwarnings("error", message=".*stepping")
-        run = _run(circuit, "cpp_wrapper", loop=True)
-    assert run.meta["compile"] == "cpp_wrapper"
-    assert_runs_close(_run(circuit, False, loop=True), run, atol=1e-12)
+        run = _run(circuit, "compiled")
+    assert run.meta["stepping"] == "compiled"
+    assert_runs_close(_run(circuit, "loop"), run, atol=1e-12)

@@ -1,4 +1,4 @@
-"""The fused stepper (``Simulator(compile="fused")``, the recipes' default): the paper's circuit and
+"""The fused stepper (``Simulator(stepping="fused")``, the recipes' default): the paper's circuit and
 a tutorial's user-defined circuit equal eager stepping, events are neither lost nor duplicated
 across chunks. Each circuit compiles once (a few seconds: the generated C++ of one step); the
 operations beyond the paper's are in ``tests/test_generality.py``."""
@@ -23,7 +23,7 @@ from tests.test_docs import python_blocks
 pytestmark = [
     pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler"),
     # a step the fusion refuses would fall back to inductor with this warning: here, a failure
-    pytest.mark.filterwarnings("error:.*stepping with loop=True"),
+    pytest.mark.filterwarnings("error:.*; stepping compiled instead"),
 ]
 
 TUTORIAL = Path(__file__).resolve().parents[1] / "docs" / "tutorial_custom_block.md"
@@ -32,10 +32,10 @@ TUTORIAL = Path(__file__).resolve().parents[1] / "docs" / "tutorial_custom_block
 def _runs(circuit: Circuit, batch: int, duration: float, dt: float, record: list[str], **kw):
     """The same run stepped eagerly (looped chunks) and fused."""
     return [
-        Simulator(circuit, dt, record=record, progress=False, compile=c, **kw).run(
+        Simulator(circuit, dt, record=record, progress=False, stepping=c, **kw).run(
             circuit.initial_state(batch), duration
         )
-        for c in (False, "fused")
+        for c in ("eager", "fused")
     ]
 
 
@@ -47,7 +47,7 @@ def test_fused_paper_circuit_equals_eager_stepping():
     eager, fused = _runs(circuit, 3, 12.0, 0.02, record, every=50, chunk=50)
     assert len(eager.events["phase.phase"]) >= 3  # CPG 1 crosses about every 8.1 s
     assert_runs_close(eager, fused)
-    assert fused.meta["compile"] == "fused"
+    assert fused.meta["stepping"] == "fused"
 
 
 def test_fused_samples_inside_a_call_equal_one_sample_per_call():
@@ -59,7 +59,7 @@ def test_fused_samples_inside_a_call_equal_one_sample_per_call():
     circuit = massspring_circuit(PaperConfig(learning=torch.tensor([0.0, 1.0]), dt=0.02), initial_phase=phases)
     record = ["performance.E", "controller.mu", "plasticity.w", "phase.phi"]
     eager = Simulator(circuit, 0.02, record=record, every=50, chunk=50, progress=False)
-    fused = Simulator(circuit, 0.02, record=record, every=50, chunk=200, progress=False, compile="fused")
+    fused = Simulator(circuit, 0.02, record=record, every=50, chunk=200, progress=False, stepping="fused")
     assert fused.chunk == 200 and eager.chunk == 50
     state = circuit.initial_state(2)
     want, got = (sim.run(state, 12.3) for sim in (eager, fused))
@@ -78,7 +78,7 @@ def test_fused_numbers_do_not_depend_on_what_is_recorded():
     circuit = massspring_circuit(PaperConfig(learning=torch.tensor([0.0, 1.0]), dt=0.02), initial_phase=phases)
 
     def run(record, chunk):
-        sim = Simulator(circuit, 0.02, record=record, every=20, chunk=chunk, progress=False, compile="fused")
+        sim = Simulator(circuit, 0.02, record=record, every=20, chunk=chunk, progress=False, stepping="fused")
         return sim.run(circuit.initial_state(2), 12.0)
 
     few = run(["performance.E"], 20)
@@ -103,7 +103,7 @@ def test_fused_threads_split_the_systems_bit_for_bit():
 
     def run(threads):
         sim = Simulator(
-            circuit, 0.02, record=record, every=25, chunk=400, progress=False, compile="fused", threads=threads
+            circuit, 0.02, record=record, every=25, chunk=400, progress=False, stepping="fused", threads=threads
         )
         return sim.run(circuit.initial_state(5), 10.0)
 
@@ -185,7 +185,7 @@ def test_a_long_fused_chunk_has_slots_for_its_length(monkeypatch):
     an event every 400 steps (12 or 13 a chunk, over the 4 slots of a short chunk) is kept
     without stepping the chunk again eagerly."""
     circuit = Circuit({"tick": Ticker(torch.tensor([400.0])), "osc": Oscillator()}, constants={"osc.f": 0.0})
-    sim = Simulator(circuit, 0.01, record=["tick.n"], every=10_000, chunk=5000, progress=False, compile="fused")
+    sim = Simulator(circuit, 0.01, record=["tick.n"], every=10_000, chunk=5000, progress=False, stepping="fused")
     assert sim.chunk == 5000
     eager = []
     monkeypatch.setattr(Simulator, "advance", lambda *a, **k: eager.append(1) or pytest.fail("stepped eagerly"))
@@ -198,8 +198,8 @@ def test_fused_float32_state():
     circuit = Circuit({"osc": Oscillator(omega=torch.tensor([1.0, 3.0]))}, constants={"osc.f": 0.0})
     state = circuit.initial_state(2, dtype=torch.float32)
     runs = [
-        Simulator(circuit, 0.01, record=["osc.q"], every=50, compile=c, progress=False).run(state, 2.0)
-        for c in (False, "fused")
+        Simulator(circuit, 0.01, record=["osc.q"], every=50, stepping=c, progress=False).run(state, 2.0)
+        for c in ("eager", "fused")
     ]
     assert runs[1].records["osc", "q"].dtype == torch.float32
     torch.testing.assert_close(runs[1].records["osc", "q"], runs[0].records["osc", "q"], rtol=0, atol=1e-5)

@@ -80,7 +80,7 @@ def closed_loop(body: ExternalBody, every: int = 10, samples: int = 5, event_slo
         control_steps=2,
         body=body,
         progress=False,
-        compile="fused",
+        stepping="fused",
         event_slots=event_slots,
     )
 

@@ -275,13 +275,13 @@ def test_suite_on_the_mass_spring_fused_equals_eager_float64_and_float32():
     circuit = suite_circuit(MassSpring(3), 3)
     for dtype, atol in ((torch.float64, 1e-12), (torch.float32, 1e-5)):
         runs = []
-        for compile in (False, "fused"):
-            sim = Simulator(circuit, 0.01, record=[*RECORD, "body.pos"], every=5, chunk=20, compile=compile)
+        for stepping in ("eager", "fused"):
+            sim = Simulator(circuit, 0.01, record=[*RECORD, "body.pos"], every=5, chunk=20, stepping=stepping)
             with warnings.catch_warnings():
                 warnings.filterwarnings("error", message=".*stepping")  # no fallback: all of it is fused
                 runs.append(sim.run(circuit.initial_state(BATCH, dtype=dtype), 6.0, progress=False))
         eager, fused = runs
-        assert fused.meta["compile"] == "fused"
+        assert fused.meta["stepping"] == "fused"
         assert fused.records["body", "pos"].dtype == dtype
         assert len(eager.events["counter.up"]) >= 2 * BATCH, "the counter's events are exercised"
         assert_runs_close(eager, fused, atol=atol)
@@ -289,7 +289,7 @@ def test_suite_on_the_mass_spring_fused_equals_eager_float64_and_float32():
 
 def test_suite_on_a_mujoco_body_fused_equals_eager():
     runs = []
-    for compile in (False, "fused"):
+    for stepping in ("eager", "fused"):
         body = arm(batch=BATCH)
         circuit = suite_circuit(HeldBody.like(body), body.n_muscles)
         sim = Simulator(
@@ -300,7 +300,7 @@ def test_suite_on_a_mujoco_body_fused_equals_eager():
             chunk=40,
             control_steps=2,
             body=body,
-            compile=compile,
+            stepping=stepping,
         )
         with warnings.catch_warnings():
             warnings.filterwarnings("error", message=".*(stepping|the body advances)")
@@ -361,10 +361,10 @@ def test_plain_tensor_attribute_is_read_as_a_constant():
     )
     assert "blocks.matsuoka.W" not in dict(circuit.named_buffers())
     runs = [
-        Simulator(circuit, 0.01, record=["matsuoka.y", "body.pos"], every=10, compile=c).run(
+        Simulator(circuit, 0.01, record=["matsuoka.y", "body.pos"], every=10, stepping=c).run(
             circuit.initial_state(2), 1.0, progress=False
         )
-        for c in (False, "fused")
+        for c in ("eager", "fused")
     ]
-    assert runs[1].meta["compile"] == "fused"
+    assert runs[1].meta["stepping"] == "fused"
     assert_runs_close(*runs)

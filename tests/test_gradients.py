@@ -38,8 +38,8 @@ class Spring(Block):
         return {"q": torch.ones(batch, 1, dtype=dtype), "p": torch.zeros(batch, 1, dtype=dtype)}
 
 
-def _spring_loss(circuit: Circuit, compile=False) -> tuple[torch.Tensor, object]:
-    sim = Simulator(circuit, 0.01, record=["spring.q", "count.count"], every=5, compile=compile)
+def _spring_loss(circuit: Circuit, stepping="eager") -> tuple[torch.Tensor, object]:
+    sim = Simulator(circuit, 0.01, record=["spring.q", "count.count"], every=5, stepping=stepping)
     run = sim.run(circuit.initial_state(1), 3.0, progress=False)
     return (run.records["spring", "q"] ** 2).mean(), run
 
@@ -94,9 +94,9 @@ def test_per_system_parameters_get_their_gradients_through_the_mass_spring():
 
 def test_the_fused_path_steps_a_circuit_needing_gradients_eagerly():
     circuit = _spring_circuit()
-    with pytest.warns(UserWarning, match=r"blocks\.spring\.omega require\(s\) a gradient.*stepping eagerly"):
-        fused, run = _spring_loss(circuit, compile="fused")
-    assert run.meta["compile"] == "False"
+    with pytest.warns(UserWarning, match=r"blocks\.spring\.omega require\(s\) a gradient.*stepping loop instead"):
+        fused, run = _spring_loss(circuit, stepping="fused")
+    assert run.meta["stepping"] == "loop"
     fused.backward()
     got = circuit.blocks["spring"].omega.grad.clone()
     circuit.blocks["spring"].omega.grad = None

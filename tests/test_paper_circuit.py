@@ -50,7 +50,7 @@ def test_looped_stepping_equals_unrolled_stepping():
     """The paper's circuit stepped in a while_loop (the fast path of long runs) gives the same
     records, state and phase events, bit for bit, as unrolled chunks of the same length."""
     config = PaperConfig(learning=torch.tensor([0.0, 1.0, 1.0]), dt=0.02)
-    runs = [paper_run(config, PHASES, 40.0, every=100, chunk=100, loop=loop) for loop in (False, True)]
+    runs = [paper_run(config, PHASES, 40.0, every=100, chunk=100, stepping=s) for s in ("eager", "loop")]
     assert (runs[0].state == runs[1].state).all()
     for key in runs[0].records.keys(True, True):
         assert torch.equal(runs[0].records[key], runs[1].records[key]), key

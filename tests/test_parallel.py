@@ -34,7 +34,7 @@ TINY = SweepSettings(
     explore_periods=4,
     explore_seeds=1,
 )
-EAGER = Stepping(eager=True, progress=False)
+EAGER = Stepping(mode="eager", progress=False)
 #: what the batch descriptions hold besides timings
 SAME = ("stage", "units", "systems", "steps")
 

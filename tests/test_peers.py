@@ -26,7 +26,9 @@ def fused():
 
     circuit = massspring_circuit(PaperConfig(dt=bp.DT), initial_phase=bp.phases(3))
     state = circuit.initial_state(3)
-    run = Simulator(circuit, bp.DT, every=STEPS, chunk=STEPS, compile="fused", progress=False).run(state, STEPS * bp.DT)
+    run = Simulator(circuit, bp.DT, every=STEPS, chunk=STEPS, stepping="fused", progress=False).run(
+        state, STEPS * bp.DT
+    )
     return bp.flat(state), bp.flat(run.state)
 
 

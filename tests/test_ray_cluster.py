@@ -35,11 +35,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SWEEP = [
     "--configs", ",".join(TINY.names), "--grid", "2", "--revolutions", "4", "--wander-runs", "2",
     "--wander-after", "1", "--late", "2", "--dt", "0.05", "--explore", "--explore-periods", "4",
-    "--explore-seeds", "1", "--eager", "--no-progress",
+    "--explore-seeds", "1", "--stepping", "eager", "--no-progress",
 ]  # fmt: skip
 CALIBRATE = [
     "--params", "eps_coupling,delta", "--generations", "1", "--population", "4", "--grid", "2",
-    "--fig3-runs", "1", "--revolutions", "4", "--dt", "0.05", "--eager",
+    "--fig3-runs", "1", "--revolutions", "4", "--dt", "0.05", "--stepping", "eager",
 ]  # fmt: skip
 #: the longest any one recipe run may take here (a bound, not a measurement)
 LIMIT = 300.0
@@ -63,7 +63,7 @@ def cluster():
 def one_process(tmp_path_factory) -> dict:
     """The tiny sweep in this process (no Ray), as saved."""
     out = tmp_path_factory.mktemp("one_process")
-    return sweep(TINY, out, Stepping(eager=True, progress=False), workers=Workers("local")).to_json()
+    return sweep(TINY, out, Stepping(mode="eager", progress=False), workers=Workers("local")).to_json()
 
 
 def _recipe(name: str, *args: str) -> subprocess.Popen:

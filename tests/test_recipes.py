@@ -16,7 +16,7 @@ from neurobody.experiments import ExplorationStudy, LandscapeStudy
 from neurobody.experiments.metrics import read_csv_series
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-STEPPING = ["--dt", "0.05", "--eager", "--no-progress"]
+STEPPING = ["--dt", "0.05", "--stepping", "eager", "--no-progress"]
 
 
 @pytest.fixture
@@ -74,7 +74,7 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     assert again["claims"]["e"] == saved["claims"]["e"] and again["claims"]["mechanism"] == mechanism
     # a screen table over finished studies: one row per study
     screen = recipe("massspring_screen").main(
-        [str(tmp_path / "ex"), "--labels", "quick", "--lock-check", "10", "--eager", "--no-progress"]
+        [str(tmp_path / "ex"), "--labels", "quick", "--lock-check", "10", "--stepping", "eager", "--no-progress"]
     )
     assert screen.count("\n| quick | none |") == 1 and screen.startswith("| study |")
     # the scalar series went to the CSV logger too, unthinned at this size

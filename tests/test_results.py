@@ -10,7 +10,8 @@ import pytest
 
 from neurobody.experiments.landscape import LandscapeSettings
 from neurobody.experiments.results import Result, strict_json, unsaved
-from neurobody.experiments.runs import LOOP_CHUNK, Stepping
+from neurobody.experiments.runs import LOOP_CHUNK, UNROLLED_CHUNK, Stepping
+from neurobody.stepping import Mode
 
 
 @dataclass
@@ -70,7 +71,8 @@ def test_settings_refuse_bad_sizes():
         LandscapeSettings(grid=0)
     with pytest.raises(ValueError, match="chunk"):
         Stepping(chunk=0)
-    assert Stepping(eager=True).options()["compile"] is False
-    # the fused step by default; unrolled chunks are torch.compile'd
-    assert Stepping().options() == {"compile": "fused", "loop": True, "chunk": LOOP_CHUNK, "progress": True}
-    assert Stepping(unrolled=True).options()["compile"] == "cpp_wrapper"
+    with pytest.raises(ValueError, match=r"stepping must be one of eager, loop, unrolled, compiled, fused, got 'fast'"):
+        Stepping(mode="fast")
+    # the fused step by default; torch.compile'd unrolled chunks are short
+    assert Stepping().options() == {"stepping": Mode.FUSED, "chunk": LOOP_CHUNK, "progress": True}
+    assert Stepping(mode="unrolled").options()["chunk"] == UNROLLED_CHUNK

@@ -26,7 +26,7 @@ from neurobody.experiments.sweep import (
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 #: a tiny setting: eager, a coarse step, a 2 x 2 grid, a few revolutions
 TINY = ["--grid", "2", "--revolutions", "4", "--wander-runs", "2", "--wander-after", "1", "--late", "2"]
-TINY += ["--dt", "0.05", "--eager", "--no-progress", "--workers", "local"]
+TINY += ["--dt", "0.05", "--stepping", "eager", "--no-progress", "--workers", "local"]
 
 
 @pytest.fixture
@@ -102,7 +102,7 @@ def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
         alone,
         {"prestretch_3": CONFIGURATIONS["prestretch_3"][1].with_(dt=0.05)},
         tmp_path / "alone",
-        Stepping(eager=True, progress=False),
+        Stepping(mode="eager", progress=False),
     )
     torch.testing.assert_close(
         torch.tensor(solo["prestretch_3"]["landscape"]["final_points"]),

@@ -50,7 +50,7 @@ class MujocoBody(ExternalBody):
             (:class:`mujoco.batch.Batch`) or ``"loop"`` (one ``MjData`` per copy, stepped from
             Python); ``None``: :func:`~bodies.mujoco.backends.default_backend`.
             Only ``"native"`` gives :meth:`compiled`, with which a fused simulator runs the
-            physics inside its own loop (``Simulator(compile="fused")``). The backends agree
+            physics inside its own loop (``Simulator(stepping="fused")``). The backends agree
             to rounding (``ctrl = tanh(command)`` is NumPy's tanh in the first two, C's in the
             last), so a chaotic run's details depend on the backend.
 

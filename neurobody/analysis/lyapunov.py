@@ -112,7 +112,7 @@ def lyapunov_of_circuit(
     perturbed: each copy carries its own, so a copy whose crossing falls a step later latches it
     a step later, as its own trajectory does. The reference and the displaced copy are each
     advanced with :meth:`~neurobody.simulator.Simulator.run` over one renormalisation interval
-    at a time, so a compiled, looped simulator (``compile=..., loop=True``) measures long
+    at a time, so a compiled, looped simulator (``stepping="compiled"`` or ``"fused"``) measures long
     horizons fast; per-system parameters of the circuit apply to both copies. Give the
     simulator no recorded keys (its records of each interval are dropped).
 

@@ -25,6 +25,7 @@ from typing import Any
 
 from ..architectures import PaperConfig
 from ..architectures.paper import PRESETS, with_settings
+from ..stepping import MODES, Mode
 from .exploration.settings import DEFAULT_PRESET
 from .parallel import BACKENDS, Workers
 from .runs import LOOP_CHUNK, UNROLLED_CHUNK, Stepping, parse_resumable
@@ -53,18 +54,20 @@ Parser = argparse.ArgumentParser | argparse._ArgumentGroup
 
 
 def add_stepping_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup, threads: int = 1) -> None:
-    """``--eager``, ``--unrolled``, ``--chunk``, ``--threads`` (default ``threads``),
-    ``--no-progress`` (every mass-spring recipe's)."""
-    p.add_argument("--eager", action="store_true", help="do not compile the stepping (slower; no compile wait)")
+    """``--stepping``, ``--chunk``, ``--threads`` (default ``threads``), ``--no-progress`` (every
+    mass-spring recipe's)."""
     p.add_argument(
-        "--unrolled",
-        action="store_true",
-        help="torch.compile unrolled chunks instead of the fused step (the engine's first stepper; slower)",
+        "--stepping",
+        choices=[mode.value for mode in MODES],
+        default=Mode.FUSED.value,
+        help="how the circuit is stepped (neurobody.stepping): fused into one C++ loop (the default, seconds to"
+        " compile), eager (no compile wait, slower), loop, unrolled or compiled (torch.compile)",
     )
     p.add_argument(
         "--chunk",
         type=int,
-        help=f"steps per call (default {LOOP_CHUNK}; {UNROLLED_CHUNK} with --unrolled, whose compile grows with it)",
+        help=f"steps per call (default {LOOP_CHUNK}; {UNROLLED_CHUNK} with --stepping unrolled, whose compiled"
+        " graph grows with it)",
     )
     p.add_argument(
         "--threads",
@@ -78,7 +81,7 @@ def add_stepping_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup,
 
 def stepping_of(args: argparse.Namespace) -> Stepping:
     """The :class:`Stepping` of :func:`add_stepping_arguments`' options."""
-    return Stepping(eager=args.eager, unrolled=args.unrolled, chunk=args.chunk, progress=not args.no_progress)
+    return Stepping(mode=args.stepping, chunk=args.chunk, progress=not args.no_progress)
 
 
 def field_help(cls: type) -> dict[str, str]:

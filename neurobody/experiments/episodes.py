@@ -29,7 +29,7 @@ from ..architectures import paper_circuit
 from ..body import HeldBody
 from ..calibration import FreeParameter
 from ..simulator import Simulator
-from .robot_engine import STEPPING, robot_config
+from .robot_engine import robot_config
 from .robot_registry import Robot
 
 __all__ = ["EPISODE_KEYS", "MODES", "EpisodeEvaluator", "Episodes", "SearchLayout"]
@@ -104,7 +104,7 @@ class EpisodeEvaluator:
             every=every,
             control_steps=control_steps,
             body=self.body,
-            compile=STEPPING[stepping],
+            stepping=stepping,
             progress=False,
         )
 

@@ -42,6 +42,7 @@ from ..body import ExternalBody, HeldBody
 from ..circuit import Circuit
 from ..recording import Run
 from ..simulator import Simulator
+from ..stepping import MODES, mode_of
 from .robot_registry import Robot
 
 __all__ = [
@@ -82,14 +83,13 @@ REPLAY_KEYS = ("performance.E", "controller.mu", "cpg.x", "body.ib", "body.com_p
 CALIBRATION_PERIODS, CALIBRATION_TRANSIENT = 12, 4
 #: Trails drawn on a frame cover this many CPG periods.
 TRAIL_PERIODS = 1.5
-#: ``Simulator(compile=...)`` of each stepping mode.
-STEPPING = {"fused": "fused", "eager": False, "compile": True}
+#: the stepping modes a robot study may ask for (:data:`neurobody.stepping.MODES`' names)
+STEPPING = tuple(mode.value for mode in MODES)
 
 
 def check_stepping(stepping: str) -> None:
     """Refuse a stepping mode that is not one of :data:`STEPPING`, naming it."""
-    if stepping not in STEPPING:
-        raise ValueError(f"stepping must be one of {', '.join(STEPPING)}, got {stepping!r}")
+    mode_of(stepping)
 
 
 @dataclass(frozen=True)
@@ -110,8 +110,9 @@ class RobotSettings:
         video_size: frame size (width, height), multiples of 16.
         frame_every: render every this many control steps.
         video: render frames and the MP4.
-        stepping: the neural steps (one of :data:`STEPPING`): ``"fused"`` into one C++ loop
-            (seconds to compile), ``"eager"``, or ``"compile"`` (torch.compile).
+        stepping: the neural steps (one of :data:`STEPPING`, :mod:`neurobody.stepping`):
+            ``"fused"`` into one C++ loop with the physics inside (seconds to compile),
+            ``"eager"``, or a torch.compile'd mode.
         stroke_filter: :attr:`~neurobody.architectures.PaperConfig.stroke_filter`, the second
             low-pass on E (CPG periods; ``None``: eqs 24-25 as printed).
         preset: the neural readings, a name of :data:`~neurobody.architectures.paper.PRESETS`
@@ -344,7 +345,7 @@ def explore(
         control_steps=settings.control_steps,
         body=body,
         progress=False,
-        compile=STEPPING[settings.stepping],
+        stepping=settings.stepping,
     )
     state = circuit.initial_state(batch)
     checkpoints = [Checkpoint(0, state.clone(), body.get_state())]
@@ -457,7 +458,7 @@ def replay(
         every=cs,
         control_steps=cs,
         body=tracer,
-        compile=STEPPING[settings.stepping],
+        stepping=settings.stepping,
     )
     run = sim.run(ckpt.state, (end - ckpt.step) * dt, t0=ckpt.step * dt)
     # the replay must retrace the exploration: compare E at the exploration's samples

@@ -17,6 +17,7 @@ from tensordict import TensorDict
 
 from ..recording import Run, RunFolderError
 from ..simulator import Simulator
+from ..stepping import Mode, mode_of
 from ..versioning import RunMismatchError
 
 __all__ = [
@@ -42,29 +43,28 @@ class Stepping:
     """How an experiment steps its circuits (:class:`~neurobody.simulator.Simulator` options).
 
     Attributes:
-        eager: do not compile (slower; no compile wait).
-        unrolled: torch.compile unrolled chunks instead of the fused step (the engine's first stepper).
-        chunk: steps per call (default :data:`LOOP_CHUNK`, :data:`UNROLLED_CHUNK` unrolled).
+        mode: the stepping mode (:mod:`neurobody.stepping`; default ``"fused"``, the circuit's
+            step as one C++ loop over systems and steps, compiled in seconds).
+        chunk: steps per call (default :data:`LOOP_CHUNK`; :data:`UNROLLED_CHUNK` for
+            ``"unrolled"``, whose compiled graph grows with the chunk).
         progress: show progress bars.
     """
 
-    eager: bool = False
-    unrolled: bool = False
+    mode: str = Mode.FUSED.value
     chunk: int | None = None
     progress: bool = True
 
     def __post_init__(self) -> None:
+        mode_of(self.mode)
         if self.chunk is not None and self.chunk < 1:
             raise ValueError(f"Stepping.chunk must be >= 1, got {self.chunk}")
 
     def options(self) -> dict[str, Any]:
-        """The simulator keywords: by default the fused step (the circuit's step as one C++ loop
-        over systems and steps, compiled in seconds; :mod:`neurobody.fused`)."""
-        loop = not self.unrolled
+        """The simulator keywords."""
+        mode = mode_of(self.mode)
         return {
-            "compile": False if self.eager else ("fused" if loop else "cpp_wrapper"),
-            "loop": loop,
-            "chunk": self.chunk or (LOOP_CHUNK if loop else UNROLLED_CHUNK),
+            "stepping": mode,
+            "chunk": self.chunk or (UNROLLED_CHUNK if mode is Mode.UNROLLED else LOOP_CHUNK),
             "progress": self.progress,
         }
 

@@ -101,7 +101,7 @@ class FusedStepper:
         if grad:
             raise FusionError(
                 f"{', '.join(grad)} require(s) a gradient, and the fused step does not differentiate:"
-                " step eagerly (compile=False)"
+                " step eagerly (stepping='eager')"
             )
         per_system = circuit.per_system_buffers(batch)
         self.batched = [name in per_system for name, _ in named]
