@@ -599,7 +599,8 @@ class Simulator:
             )
         yc, yd = self._prepare(saved.state)
         t0, duration = saved.meta["t0"], saved.meta["duration"]
-        current = self._configuration(yc, t0, duration) | {"events": self._event_widths(yc, yd, t0)}
+        events = self._event_widths(yc, yd, t0)  # first: it settles the mode the configuration names
+        current = self._configuration(yc, t0, duration) | {"events": events}
         found = differences(saved.meta, current, current)
         if found and not allow_mismatch:
             raise RunMismatchError(
