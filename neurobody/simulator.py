@@ -631,7 +631,9 @@ class Simulator:
                 f"{'.'.join((k,) if isinstance(k, str) else k)}: {v.dtype} on {v.device}" for k, v in leaves.items()
             )
             raise ValueError(f"the state must be of one floating dtype on one device, got {listing}")
-        tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())
+        yc, yd = self.circuit.pack(state)
+        self.circuit.to(dtype=yc.dtype, device=yc.device)
+        tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())  # cast by circuit.to
         self._grad = self.circuit.requiring_grad() if any(t.requires_grad for t in tensors) else []
         if self.body is not None and self._grad:
             raise ValueError(
@@ -639,9 +641,6 @@ class Simulator:
                 f" {type(self.body).__name__} advances outside torch (MuJoCo is not differentiable), so no"
                 " gradient flows through it: differentiate a circuit with a native body (e.g. the mass-spring)"
             )
-        yc, yd = self.circuit.pack(state)
-        self.circuit.to(dtype=yc.dtype, device=yc.device)
-        tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())  # cast by circuit.to
         self._tensors_key = tuple((t.data_ptr(), t._version, t.dtype, tuple(t.shape)) for t in tensors)
         checked = (batch_of(yc), yc.dtype, yc.device, tuple(tuple(t.shape) for t in tensors))
         if checked not in self._checked:
