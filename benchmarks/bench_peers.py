@@ -66,7 +66,7 @@ PEERS = ("numba", "jax", "diffrax", "brian2", "brian2-ieee")
 #: the Python package each peer needs
 REQUIRES = {"numba": "numba", "jax": "jax", "diffrax": "diffrax", "brian2": "brian2", "brian2-ieee": "brian2"}
 
-#: the framework's state key -> the numba layout's name (as tests/test_paper_circuit.py maps them)
+#: the framework's state key -> the numba layout's name (as tests/architectures/test_paper_circuit.py maps them)
 FLAT_NAMES = {
     ("body", "pos"): "pos",
     ("body", "vel"): "vel",

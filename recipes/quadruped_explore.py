@@ -14,7 +14,7 @@ covers about 0.18 m per stride at tau = 0.2 against 0.12 m at 0.4, and the explo
 half the simulated time. Every other neural parameter is the mass-spring's.
 
 E scale: the hand-set gait is a trot (diagonal legs in phase, each leg's lift a quarter period
-ahead of its forward swing, as the trot of ``tests/test_mujoco_bodies.py``); speed_scale = 1 /
+ahead of its forward swing, as the trot of ``tests/bodies/test_mujoco_bodies.py``); speed_scale = 1 /
 its speed, so it scores E = 1 (about 0.11 m/s at tau = 0.2).
 
     python recipes/quadruped_explore.py --out runs/quad_small          # small default, a few minutes

@@ -1,9 +1,19 @@
-"""Small blocks used by the core tests."""
+"""What several test modules share: the repository's paths and small blocks."""
+
+import ipaddress
+import re
+from pathlib import Path
 
 import torch
 
+from bodies.mujoco import MujocoBody
 from neurobody import Block, Event, Port
 from neurobody.block import register_parameters
+from neurobody.experiments.sweep import SweepSettings
+
+#: the repository's root and its recipes
+ROOT = Path(__file__).resolve().parents[1]
+RECIPES = ROOT / "recipes"
 
 
 class Oscillator(Block):
@@ -90,3 +100,98 @@ def assert_runs_close(eager, fused, atol: float = 1e-12) -> None:
         for field in ("time", "values"):
             got, want = (torch.as_tensor(getattr(e, field)) for e in (fused.events[name], ev))
             torch.testing.assert_close(got, want, rtol=0, atol=atol, msg=f"{name}.{field}")
+
+
+#: a fenced block that opens with ```python (or ```py) at the start of a line
+_PYTHON_BLOCK = re.compile(r"^```(?:python|py)[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
+
+
+def python_blocks(text: str) -> list[tuple[int, str]]:
+    """The ```python blocks of a Markdown text, each with the line its code starts on (1-based)."""
+    return [(text.count("\n", 0, m.start(1)) + 1, m.group(1)) for m in _PYTHON_BLOCK.finditer(text)]
+
+
+# two hinges in a chain: four muscles, a small circuit that compiles in seconds
+ARM = """<mujoco>
+  <option gravity="0 0 -1" timestep="0.002"/>
+  <worldbody>
+    <body name="upper">
+      <joint name="shoulder" type="hinge" axis="0 1 0" range="-1 1"/>
+      <geom type="capsule" size="0.02" fromto="0 0 0 0.2 0 0" mass="0.2"/>
+      <body name="lower" pos="0.2 0 0">
+        <joint name="elbow" type="hinge" axis="0 1 0" range="-1 1"/>
+        <geom type="capsule" size="0.02" fromto="0 0 0 0.2 0 0" mass="0.1"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>"""
+
+
+def arm(batch: int = 2, **kwargs) -> MujocoBody:
+    return MujocoBody(ARM, ["shoulder", "elbow"], batch_size=batch, stiffness_scale=0.5, damping=0.05, **kwargs)
+
+
+class Matsuoka(Block):
+    """Matsuoka's half-centre units, inhibiting each other through a constant matrix held with
+    ``register_buffer`` as in any ``nn.Module``: ``tau u' = -u - beta v - y W + s + k f``,
+    ``tau_a v' = -v + y``, ``y = relu(u)`` (``@``: ``mm``)."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__()
+        register_parameters(self, n, tau=0.5, tau_a=2.0, beta=2.0, drive=1.0, k=0.3)
+        self.register_buffer("W", 1.5 * (1 - torch.eye(n, dtype=torch.float64)))
+        self.state_ports = (Port("u", (n,)), Port("v", (n,)))
+        self.input_ports = (Port("feedback", (n,)),)
+        self.output_ports = (Port("y", (n,), feedthrough=False),)
+
+    def state_output(self, state):
+        return {"y": torch.relu(state["u"])}
+
+    def derivative(self, state, inputs):
+        u, v = state["u"], state["v"]
+        y = torch.relu(u)
+        du = (-u - self.beta * v - y @ self.W + self.drive + self.k * inputs["feedback"]) / self.tau
+        return {"u": du, "v": (-v + torch.relu(u)) / self.tau_a}
+
+    def initial_state(self, batch, dtype, device):
+        u = torch.linspace(0.1, 0.9, batch * self.W.shape[0], dtype=dtype).reshape(batch, -1)
+        return {"u": u, "v": torch.zeros_like(u)}
+
+
+TINY = SweepSettings(
+    names=("default", "prestretch_3", "ed_printed"),
+    grid=2,
+    revolutions=4,
+    wander_runs=2,
+    wander_after=1,
+    late=2,
+    dt=0.05,
+    explore=True,
+    explore_periods=4,
+    explore_seeds=1,
+)
+
+
+def listening_sockets() -> list[tuple[str, str, int]]:
+    """``(process name, address, port)`` of every socket listening in this process and the
+    processes under it (a local Ray's servers, agents and workers)."""
+    import psutil
+
+    me = psutil.Process()
+    found = []
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            found += [
+                (proc.name(), c.laddr.ip, c.laddr.port)
+                for c in proc.net_connections(kind="inet")
+                if c.status == psutil.CONN_LISTEN
+            ]
+        except psutil.NoSuchProcess:
+            continue  # a worker that ended meanwhile
+    return found
+
+
+def is_loopback(ip: str) -> bool:
+    address = ipaddress.ip_address(ip)
+    mapped = getattr(address, "ipv4_mapped", None)  # ::ffff:127.0.0.1, a dual-stack socket's form
+    return (mapped or address).is_loopback

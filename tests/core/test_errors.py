@@ -25,9 +25,7 @@ from neurobody.recording import Run, RunFolderError, read_meta, write_meta
 from neurobody.simulator import Simulator
 from neurobody.versioning import RunMismatchError
 from tests import run_in_subprocess as child
-from tests.helpers import CrossingCounter, Gain, Oscillator
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT, CrossingCounter, Gain, Oscillator
 
 
 class Misshapen(Block):
@@ -570,7 +568,7 @@ def test_the_catalogue_names_existing_tests():
     rows = [line for line in text.splitlines() if line.startswith("| ") and "`tests/" in line]
     assert len(rows) >= 30
     for row in rows:
-        for file, name, case in re.findall(r"`(tests/\w+\.py)::(\w+)(?:\[([^\]]+)\])?`", row):
+        for file, name, case in re.findall(r"`(tests/[\w/]+\.py)::(\w+)(?:\[([^\]]+)\])?`", row):
             source = (ROOT / file).read_text()
             assert re.search(rf"^(async )?def {name}\(", source, re.MULTILINE), f"{file}::{name}"
             if case:

@@ -15,9 +15,7 @@ from neurobody import Circuit
 from neurobody.body import HeldBody
 from neurobody.fused import FusionError
 from neurobody.simulator import Simulator
-from tests.helpers import assert_runs_close
-from tests.test_fused_cosim import arm
-from tests.test_generality import Matsuoka
+from tests.helpers import Matsuoka, arm, assert_runs_close
 
 RECORD = ["matsuoka.y", "body.pos"]
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import os
-from pathlib import Path
 
 import mujoco
 import pytest
@@ -21,8 +20,8 @@ from neurobody.body import ExternalBody, HeldBody
 from neurobody.experiments.robots import RobotExploration
 from neurobody.recording import Run
 from neurobody.simulator import Simulator
+from tests.helpers import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 TAU = 0.2
 KEYS = ["performance.E", "controller.mu", "controller.E_d", "cpg.x", "body.com_pos", "body.ib", "plasticity.weights"]
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import importlib
 import json
-from pathlib import Path
 
 import pytest
 import torch
@@ -22,8 +21,8 @@ from neurobody.experiments.sweep import (
     landscapes_and_wander,
     with_mu_held,
 )
+from tests.helpers import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 #: a tiny setting: eager, a coarse step, a 2 x 2 grid, a few revolutions
 TINY = ["--grid", "2", "--revolutions", "4", "--wander-runs", "2", "--wander-after", "1", "--late", "2"]
 TINY += ["--dt", "0.05", "--stepping", "eager", "--no-progress", "--workers", "local"]

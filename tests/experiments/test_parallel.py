@@ -5,8 +5,6 @@ loopback interface only."""
 
 from __future__ import annotations
 
-import ipaddress
-
 import pytest
 import torch
 
@@ -20,20 +18,9 @@ from neurobody.experiments.parallel import (
     split_evaluate,
 )
 from neurobody.experiments.runs import Stepping
-from neurobody.experiments.sweep import SweepSettings, sweep
+from neurobody.experiments.sweep import sweep
+from tests.helpers import TINY, is_loopback, listening_sockets
 
-TINY = SweepSettings(
-    names=("default", "prestretch_3", "ed_printed"),
-    grid=2,
-    revolutions=4,
-    wander_runs=2,
-    wander_after=1,
-    late=2,
-    dt=0.05,
-    explore=True,
-    explore_periods=4,
-    explore_seeds=1,
-)
 EAGER = Stepping(mode="eager", progress=False)
 #: what the batch descriptions hold besides timings
 SAME = ("stage", "units", "systems", "steps")
@@ -46,31 +33,6 @@ def _pow(x: int, p: int) -> int:
 def _terms(values: torch.Tensor) -> dict[str, torch.Tensor]:
     """A stand-in for a batched objective: each candidate's terms from its own row alone."""
     return {"sum": values.sum(-1), "first": values[:, 0] ** 2}
-
-
-def listening_sockets() -> list[tuple[str, str, int]]:
-    """``(process name, address, port)`` of every socket listening in this process and the
-    processes under it (a local Ray's servers, agents and workers)."""
-    import psutil
-
-    me = psutil.Process()
-    found = []
-    for proc in [me, *me.children(recursive=True)]:
-        try:
-            found += [
-                (proc.name(), c.laddr.ip, c.laddr.port)
-                for c in proc.net_connections(kind="inet")
-                if c.status == psutil.CONN_LISTEN
-            ]
-        except psutil.NoSuchProcess:
-            continue  # a worker that ended meanwhile
-    return found
-
-
-def is_loopback(ip: str) -> bool:
-    address = ipaddress.ip_address(ip)
-    mapped = getattr(address, "ipv4_mapped", None)  # ::ffff:127.0.0.1, a dual-stack socket's form
-    return (mapped or address).is_loopback
 
 
 def test_local_batches_run_in_order_and_bad_workers_are_refused():

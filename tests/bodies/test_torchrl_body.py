@@ -15,6 +15,7 @@ from neurobody.architectures import paper_circuit
 from neurobody.body import HeldBody
 from neurobody.experiments.robot_engine import robot_config
 from neurobody.simulator import Simulator
+from tests.helpers import RECIPES
 
 KEYS = ["performance.E", "controller.mu", "cpg.x", "body.length", "body.ib", "body.com_vel", "body.com_pos"]
 
@@ -94,11 +95,10 @@ def test_a_mismatched_map_or_step_is_named():
 
 @pytest.mark.slow
 def test_cheetah_recipe_writes_its_figures_video_and_summary(tmp_path, monkeypatch):
-    from pathlib import Path
 
     from neurobody.experiments.cheetah import CheetahExploration
 
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "recipes"))
+    monkeypatch.syspath_prepend(str(RECIPES))
     recipe = __import__("cheetah_explore")
     out = tmp_path / "cheetah"
     summary = recipe.main(["--out", str(out), "--seeds", "2", "--duration", "1", "--video-seconds", "0.5"])

@@ -18,39 +18,11 @@ from neurobody.block import register_parameters
 from neurobody.body import HeldBody
 from neurobody.fused import FusedStepper, FusionError, compiler
 from neurobody.simulator import Simulator
-from tests.helpers import CrossingCounter, assert_runs_close
-from tests.test_fused_cosim import arm
+from tests.helpers import CrossingCounter, Matsuoka, arm, assert_runs_close
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler")
 
 BATCH = 3
-
-
-class Matsuoka(Block):
-    """Matsuoka's half-centre units, inhibiting each other through a constant matrix held with
-    ``register_buffer`` as in any ``nn.Module``: ``tau u' = -u - beta v - y W + s + k f``,
-    ``tau_a v' = -v + y``, ``y = relu(u)`` (``@``: ``mm``)."""
-
-    def __init__(self, n: int) -> None:
-        super().__init__()
-        register_parameters(self, n, tau=0.5, tau_a=2.0, beta=2.0, drive=1.0, k=0.3)
-        self.register_buffer("W", 1.5 * (1 - torch.eye(n, dtype=torch.float64)))
-        self.state_ports = (Port("u", (n,)), Port("v", (n,)))
-        self.input_ports = (Port("feedback", (n,)),)
-        self.output_ports = (Port("y", (n,), feedthrough=False),)
-
-    def state_output(self, state):
-        return {"y": torch.relu(state["u"])}
-
-    def derivative(self, state, inputs):
-        u, v = state["u"], state["v"]
-        y = torch.relu(u)
-        du = (-u - self.beta * v - y @ self.W + self.drive + self.k * inputs["feedback"]) / self.tau
-        return {"u": du, "v": (-v + torch.relu(u)) / self.tau_a}
-
-    def initial_state(self, batch, dtype, device):
-        u = torch.linspace(0.1, 0.9, batch * self.W.shape[0], dtype=dtype).reshape(batch, -1)
-        return {"u": u, "v": torch.zeros_like(u)}
 
 
 class Kuramoto(Block):

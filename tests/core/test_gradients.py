@@ -15,8 +15,7 @@ from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.body import HeldBody
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.simulator import Simulator
-from tests.helpers import CrossingCounter
-from tests.test_fused_cosim import arm
+from tests.helpers import CrossingCounter, arm
 
 
 class Spring(Block):

@@ -89,7 +89,7 @@ def golden_values(run) -> dict:
 
 
 def test_seeded_golden_trajectory():
-    """A short run pinned to a stored trajectory (regenerate: ``python tests/make_golden.py``)."""
+    """A short run pinned to a stored trajectory (regenerate: ``python tests/architectures/make_golden.py``)."""
     run = paper_run(PaperConfig(), PHASES, 30.0)
     golden = json.loads(GOLDEN.read_text())
     for key, values in golden_values(run).items():

@@ -7,21 +7,12 @@ A new tutorial in ``docs/`` is picked up automatically.
 
 from __future__ import annotations
 
-import re
 import traceback
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-
-#: a fenced block that opens with ```python (or ```py) at the start of a line
-_BLOCK = re.compile(r"^```(?:python|py)[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
-
-
-def python_blocks(text: str) -> list[tuple[int, str]]:
-    """The ```python blocks of a Markdown text, each with the line its code starts on (1-based)."""
-    return [(text.count("\n", 0, m.start(1)) + 1, m.group(1)) for m in _BLOCK.finditer(text)]
+from tests.helpers import ROOT, python_blocks
 
 
 def _documents() -> list[Path]:

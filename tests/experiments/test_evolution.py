@@ -7,7 +7,6 @@ import importlib
 import json
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,8 +19,8 @@ from neurobody.body import ExternalBody
 from neurobody.experiments.episodes import EpisodeEvaluator, SearchLayout
 from neurobody.experiments.evolution import EvolutionSettings, EvolutionStudy, evolve, load_exploration
 from neurobody.experiments.robot_registry import Robot, pair_phases
+from tests.helpers import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 TAU = 0.05  # T = 0.41 s: an episode is a few hundred steps
 
 

@@ -26,12 +26,11 @@ from neurobody.experiments.parallel import Workers, loopback_only, ray_available
 from neurobody.experiments.runs import Stepping
 from neurobody.experiments.sweep import sweep
 from neurobody.recording import read_meta
-from tests.test_parallel import TINY, is_loopback, listening_sockets
+from tests.helpers import ROOT, TINY, is_loopback, listening_sockets
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(not ray_available(), reason="Ray is not installed")]
 
-ROOT = Path(__file__).resolve().parents[1]
-#: the command line of TINY (tests/test_parallel.py)
+#: the command line of TINY (tests/experiments/test_parallel.py)
 SWEEP = [
     "--configs", ",".join(TINY.names), "--grid", "2", "--revolutions", "4", "--wander-runs", "2",
     "--wander-after", "1", "--late", "2", "--dt", "0.05", "--explore", "--explore-periods", "4",

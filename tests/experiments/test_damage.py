@@ -8,7 +8,6 @@ from __future__ import annotations
 import importlib
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,8 +29,8 @@ from neurobody.experiments.damage import (
     recovery_time,
 )
 from neurobody.simulator import Simulator
+from tests.helpers import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 LEG = ("hip_h_front_left", "hip_v_front_left")
 CONTROL = 0.02
 

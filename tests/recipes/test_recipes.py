@@ -14,8 +14,8 @@ import pytest
 from neurobody.blocks.constants import PERIOD
 from neurobody.experiments import ExplorationStudy, LandscapeStudy
 from neurobody.experiments.metrics import read_csv_series
+from tests.helpers import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 STEPPING = ["--dt", "0.05", "--stepping", "eager", "--no-progress"]
 
 

@@ -1,11 +1,9 @@
 """The fused stepper (``Simulator(stepping="fused")``, the recipes' default): the paper's circuit and
 a tutorial's user-defined circuit equal eager stepping, events are neither lost nor duplicated
 across chunks. Each circuit compiles once (a few seconds: the generated C++ of one step); the
-operations beyond the paper's are in ``tests/test_generality.py``."""
+operations beyond the paper's are in ``tests/fused/test_generality.py``."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import pytest
 import torch
@@ -17,8 +15,7 @@ from neurobody.block import register_parameters
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused import compiler
 from neurobody.simulator import Simulator
-from tests.helpers import Oscillator, assert_runs_close
-from tests.test_docs import python_blocks
+from tests.helpers import ROOT, Oscillator, assert_runs_close, python_blocks
 
 pytestmark = [
     pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler"),
@@ -26,7 +23,7 @@ pytestmark = [
     pytest.mark.filterwarnings("error:.*; stepping compiled instead"),
 ]
 
-TUTORIAL = Path(__file__).resolve().parents[1] / "docs" / "tutorial_custom_block.md"
+TUTORIAL = ROOT / "docs" / "tutorial_custom_block.md"
 
 
 def _runs(circuit: Circuit, batch: int, duration: float, dt: float, record: list[str], **kw):

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +17,8 @@ from neurobody.analysis.locomotion import LimbVisit, seed_statistics, stall_diag
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.blocks import SpeedPerformance
 from neurobody.body import HeldBody
+from tests.helpers import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 F64 = torch.float64
 
 

@@ -25,8 +25,8 @@ import torch
 
 from neurobody.recording import Run, RunDamagedWarning, RunFolderError, read_meta
 from tests import run_in_subprocess as child
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 #: the seed of the kill points (printed by a failure, so a failing draw can be replayed)
 SEED = 20151
 

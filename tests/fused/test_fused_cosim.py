@@ -18,27 +18,10 @@ from neurobody.blocks.constants import PERIOD
 from neurobody.body import ExternalBody, HeldBody
 from neurobody.recording import Run
 from neurobody.simulator import Simulator
+from tests.helpers import ARM, arm
 
 TAU = 0.2
 KEYS = ["performance.E", "controller.mu", "cpg.x", "body.length", "body.com_pos", "plasticity.weights"]
-# two hinges in a chain: four muscles, a small circuit that compiles in seconds
-ARM = """<mujoco>
-  <option gravity="0 0 -1" timestep="0.002"/>
-  <worldbody>
-    <body name="upper">
-      <joint name="shoulder" type="hinge" axis="0 1 0" range="-1 1"/>
-      <geom type="capsule" size="0.02" fromto="0 0 0 0.2 0 0" mass="0.2"/>
-      <body name="lower" pos="0.2 0 0">
-        <joint name="elbow" type="hinge" axis="0 1 0" range="-1 1"/>
-        <geom type="capsule" size="0.02" fromto="0 0 0 0.2 0 0" mass="0.1"/>
-      </body>
-    </body>
-  </worldbody>
-</mujoco>"""
-
-
-def arm(batch: int = 2, **kwargs) -> MujocoBody:
-    return MujocoBody(ARM, ["shoulder", "elbow"], batch_size=batch, stiffness_scale=0.5, damping=0.05, **kwargs)
 
 
 class Separate(ExternalBody):
