@@ -1,4 +1,5 @@
-"""Muscle spindle afferents, eqs (18)-(19), and the Golgi tendon organ signal of section 3.2."""
+"""Muscle spindle afferents, eqs (18)-(19), the Golgi tendon organ signal of section 3.2, and
+sensor noise on the afferents (beyond the paper)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ from torch import Tensor
 
 from ..block import Block, Port, TensorMap, check_positive, register_parameters
 from ._checks import check_count
+from .noise import OrnsteinUhlenbeck
 
-__all__ = ["MuscleAfferents", "golgi_tension"]
+__all__ = ["MuscleAfferents", "SensorNoise", "golgi_tension"]
 
 
 def golgi_tension(stiffness: Tensor, k0: Tensor | float, length: Tensor, rest_length: Tensor | float) -> Tensor:
@@ -42,3 +44,25 @@ class MuscleAfferents(Block):
         ia = torch.sign(v) * torch.sqrt(v.abs() / self.scale_length)
         ii = (inputs["length"] - self.reference_length) / self.scale_length
         return {"ia": ia, "ii": ii, "afferents": torch.stack([ia, ii], dim=-1).flatten(-2)}
+
+
+class SensorNoise(OrnsteinUhlenbeck):
+    """Sensor noise on the spindle afferents of ``n`` muscles (beyond the paper): an
+    Ornstein-Uhlenbeck process per afferent (:class:`~neurobody.blocks.noise.OrnsteinUhlenbeck`,
+    ``2n`` channels, its arguments) added to eq (19)'s ``S``, so that every reader of the
+    afferents (the alpha neurons of eq 17, the SAMs of eqs 4-7, the plasticity of eqs 11-12)
+    reads the same noisy measurement.
+
+    Ports: input ``afferents`` (2n,) (interleaved as :class:`MuscleAfferents`'); outputs
+    ``afferents`` (2n,) and its ``ia``, ``ii`` (n,) (feedthrough), and ``noise`` (2n,).
+    """
+
+    def __init__(self, n: int, sigma: float | Tensor, theta: float | Tensor, dt: float, seed: int | Tensor = 0) -> None:
+        check_count(n=n)
+        super().__init__(2 * n, sigma, theta, dt, seed)
+        self.input_ports = (Port("afferents", (2 * n,)),)
+        self.output_ports += (Port("afferents", (2 * n,)), Port("ia", (n,)), Port("ii", (n,)))
+
+    def output(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        noisy = inputs["afferents"] + state["eta"]
+        return {"afferents": noisy, "ia": noisy[..., 0::2], "ii": noisy[..., 1::2]}

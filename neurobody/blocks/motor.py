@@ -1,4 +1,5 @@
-"""Alpha motor neurons, eq (17): the CPG command plus weighted spindle afferents."""
+"""Alpha motor neurons, eq (17): the CPG command plus weighted spindle afferents; and motor noise
+on their commands (beyond the paper)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ from torch import Tensor
 
 from ..block import Block, Port, TensorMap, register_parameters
 from ._checks import check_choice, check_count
+from .noise import OrnsteinUhlenbeck
 
-__all__ = ["FEEDBACKS", "AlphaMotorNeuron", "homosynaptic_weights"]
+__all__ = ["FEEDBACKS", "AlphaMotorNeuron", "MotorNoise", "homosynaptic_weights"]
 
 
 def homosynaptic_weights(n: int) -> Tensor:
@@ -56,3 +58,21 @@ class AlphaMotorNeuron(Block):
         if self.error_feedback:
             reflex = reflex + inputs["bias"] - inputs["drive"]
         return {"alpha": inputs["drive"] + self.g * reflex}
+
+
+class MotorNoise(OrnsteinUhlenbeck):
+    """Motor noise on the commands of ``n`` alpha motor neurons (beyond the paper): an
+    Ornstein-Uhlenbeck process per muscle (:class:`~neurobody.blocks.noise.OrnsteinUhlenbeck`,
+    its arguments) added to eq (17)'s ``alpha`` on its way to the muscle (eq 16's stiffness), so
+    the neuron's own activity, which eq (11)'s learning reads, stays noiseless.
+
+    Ports: input ``alpha`` (n,); outputs ``alpha`` (n,) (feedthrough) and ``noise`` (n,).
+    """
+
+    def __init__(self, n: int, sigma: float | Tensor, theta: float | Tensor, dt: float, seed: int | Tensor = 0) -> None:
+        super().__init__(n, sigma, theta, dt, seed)
+        self.input_ports = (Port("alpha", (n,)),)
+        self.output_ports += (Port("alpha", (n,)),)
+
+    def output(self, state: TensorMap, inputs: TensorMap) -> dict[str, Tensor]:
+        return {"alpha": inputs["alpha"] + state["eta"]}
