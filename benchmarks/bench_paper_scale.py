@@ -92,7 +92,7 @@ class Stepper:
             self.code = inductor_loop_counts(max(codes, key=len))
         else:
             run = self.sim.run(state, self.sim.chunk * DT)
-            self.code = fused_counts(self.sim._compiled.source) if mode.startswith("fused") else ""
+            self.code = fused_counts(self.sim.strategy.fused.source) if mode.startswith("fused") else ""
         self.first_s = time.perf_counter() - start
         self.run = run
 

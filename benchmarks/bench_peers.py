@@ -190,7 +190,7 @@ def jax_runner(solver: str):
         return disc[N - 1] * total
 
     def rhs(y, perf):
-        """d/dt of the continuous part ``y`` [D_c] of one system (``numba_paper._rhs``)."""
+        """d/dt of the continuous part ``y`` [D_c] of one system (``numba_paper.rhs``)."""
         dx, dyy = y[0] - anc[:, 0], y[1] - anc[:, 1]
         length = jnp.sqrt(dx * dx + dyy * dyy)
         ex, ey = dx / length, dyy / length
@@ -322,7 +322,7 @@ def import_brian2():
 
 
 def brian2_model(n: int = N) -> tuple[list, list, list, list, dict]:
-    """One system as Brian2 expressions (``numba_paper._rhs``, all dimensionless, time in
+    """One system as Brian2 expressions (``numba_paper.rhs``, all dimensionless, time in
     seconds): ``(subexpressions, derivatives, parameters, phase_update, namespace)``, the
     subexpressions ``(name, expr)`` in an order that evaluates each after what it reads, the
     derivatives ``(variable, expr)``, the discrete variables, the phase update after each step as

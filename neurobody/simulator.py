@@ -2,15 +2,13 @@
 
 The hot path is a *chunk*: many steps advanced by one call of a pure tensor function, so Python
 overhead is paid per chunk, not per step. How a chunk is stepped is the simulator's ``stepping``
-mode (:mod:`neurobody.stepping`): :meth:`Simulator.advance` unrolls its steps (``"eager"``, and
-``"unrolled"`` compiled with ``torch.compile``, whose graph and compile time grow with the chunk),
-:meth:`Simulator.advance_loop` runs them in a ``while_loop`` (``"loop"``, and ``"compiled"``: one
-step compiled, a chunk of any length inside one compiled call). The fast path of long runs,
-``"fused"``, replaces the latter by one C++ loop over systems and steps generated from the traced
-step (:class:`~neurobody.fused.FusedStepper`), with the same results and event slots. Between
-chunks the simulator takes the samples that are due, collects events, checks that the state is
-finite, updates the progress bar, and every ``checkpoint_seconds`` saves the state and events of
-a streamed run.
+mode (:mod:`neurobody.stepping`), carried out by its :class:`~neurobody.strategies.SteppingStrategy`:
+unrolled (``"eager"``, and ``"unrolled"`` compiled with ``torch.compile``), a ``while_loop`` of
+single steps (``"loop"``, and ``"compiled"``), or one C++ loop over systems and steps generated from
+the traced step (``"fused"``, :class:`~neurobody.fused.FusedStepper`), with the same results and
+event slots. Between chunks the simulator takes the samples that are due, collects events, checks
+that the state is finite, updates the progress bar, and every ``checkpoint_seconds`` saves the
+state and events of a streamed run.
 """
 
 from __future__ import annotations
@@ -18,43 +16,24 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
 import torch
 from tensordict import TensorDict
 from torch import Tensor
-from torch._higher_order_ops.while_loop import while_loop
 from tqdm.auto import tqdm
 
 from .block import Event
-from .body import BODY_INPUT, BODY_OUTPUTS, ExternalBody, HeldBody
+from .body import BODY_INPUT, ExternalBody, HeldBody
 from .circuit import Circuit, PortRef, batch_of
-from .fused import Coupling, FusedStepper, FusionError
 from .integrators import get_integrator
-from .recording import Recorder, Run, largest_divisor_at_most, n_samples
+from .recording import Recorder, Run, n_samples
 from .stepping import Mode, mode_of
+from .strategies import SteppingStrategy
 from .versioning import RunMismatchError, circuit_hash, differences
 
 __all__ = ["Simulator", "SimulationError"]
-
-
-#: the most samples one call of the fused step takes (its event slots grow with them)
-MAX_SAMPLES_PER_CALL = 64
-#: a fused call keeps ``event_slots`` events of each kind per this many steps (or per sample, where
-#: it takes several), so that a long chunk does not overflow its slots and step again eagerly
-FUSED_SLOT_STEPS = 1000
-
-
-#: each requested mode as (what compiles the chunk, whether it is looped)
-_PATHS = {
-    Mode.EAGER: (False, False),
-    Mode.LOOP: (False, True),
-    Mode.UNROLLED: (True, False),
-    Mode.COMPILED: ("cpp_wrapper", True),
-    Mode.FUSED: ("fused", True),
-}
 
 
 class SimulationError(RuntimeError):
@@ -79,7 +58,7 @@ class Simulator:
             largest divisor of ``every`` not above it, so samples fall on chunk ends. With
             ``stepping="fused"`` and no body, a chunk longer than ``every`` is a multiple of it
             instead (``chunk // every`` samples taken inside each call of the C++ loop, at most
-            :data:`MAX_SAMPLES_PER_CALL`), so that the Python between calls is paid once per
+            :data:`~neurobody.strategies.MAX_SAMPLES_PER_CALL`), so that the Python between calls is paid once per
             that many samples.
         stepping: the mode (:mod:`neurobody.stepping`): ``"eager"`` (the default), ``"loop"``,
             ``"unrolled"``, ``"compiled"`` or ``"fused"`` (the fast path of long runs: the step
@@ -91,7 +70,7 @@ class Simulator:
             falls back (:data:`~neurobody.stepping.FALLBACK`) with a warning naming why;
             :attr:`stepping` is the mode that runs and :attr:`fallbacks` says how it got there.
         event_slots: events of one kind a system can have in one looped chunk (a fused chunk:
-            per :data:`FUSED_SLOT_STEPS` steps, or per sample where a call takes several).
+            per :data:`~neurobody.strategies.FUSED_SLOT_STEPS` steps, or per sample where a call takes several).
         progress: show a progress bar.
         checkpoint_seconds: how often a streamed run saves a checkpoint (0: after every chunk).
         body: an :class:`~neurobody.body.ExternalBody` to co-simulate (explicit scheme): before
@@ -104,7 +83,7 @@ class Simulator:
             ``stepping="fused"`` and a body that has C entry points
             (:meth:`~neurobody.body.ExternalBody.compiled`, e.g. a MuJoCo body's ``"native"``
             backend), one call of the C++ loop runs ``chunk // every`` samples' worth of
-            control steps (at most :data:`MAX_SAMPLES_PER_CALL`), the body's physics
+            control steps (at most :data:`~neurobody.strategies.MAX_SAMPLES_PER_CALL`), the body's physics
             included, with the same numbers.
         body_block: the circuit's held-body block.
         control_steps: neural steps per control step (with ``body``).
@@ -139,51 +118,18 @@ class Simulator:
             raise ValueError(f"event_slots must be >= 1, got {event_slots}")
         if threads is not None and int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
-        self.threads = None if threads is None else int(threads)
         self.circuit = circuit
         self.dt = float(dt)
         self.method = method
-        self._integrator = get_integrator(method)
+        get_integrator(method)  # an unknown name is refused here
         resolved = [circuit.resolve(k) for k in record]
         self.record_keys: list[PortRef] = [r for r, _ in resolved]
         self._shapes = {(r.block, r.port): s for r, s in resolved}
         self._keys = [(r.block, r.port) for r in self.record_keys]
         self.every = int(every)
-        self.chunk = largest_divisor_at_most(self.every, int(chunk))
         self.progress = progress
         self.checkpoint_seconds = float(checkpoint_seconds)
-        #: the mode asked for; what runs is :attr:`stepping`
-        self.requested = mode_of(stepping)
-        self._compile, self._loop = _PATHS[self.requested]
         self.event_slots = int(event_slots)
-        self._requested_chunk = int(chunk)
-        #: samples per call of the fused step (1: one at a chunk's end when due)
-        self._samples_per_call = 1
-        if self.requested is Mode.FUSED and body is None and int(chunk) > self.every:
-            self._samples_per_call = min(int(chunk) // self.every, MAX_SAMPLES_PER_CALL)
-            self.chunk = self._samples_per_call * self.every
-        self._compiled = None
-        #: each step down the fallback chain so far, "from -> to: why" (saved in the runs' meta)
-        self.fallbacks: list[str] = []
-        #: the fused co-simulation (physics inside the loop) and the steps of one of its calls
-        self._coupled: FusedStepper | None = None
-        self._coupled_steps = 0
-        #: steps up to which the co-simulation runs a control step per call (events overflowed)
-        self._separate_until = 0
-        # the fused step also reads the held body's command at the end of a chunk (an eager
-        # evaluation of the circuit costs a millisecond, a control step's worth of neural steps)
-        self._held_command: Tensor | None = None
-        self._event_specs: dict[str, tuple[int, torch.dtype, torch.dtype]] = {}
-        # what a run finds out once (a short run, an environment's step, pays it once): the
-        # shapes the blocks compute per batch, dtype and device; the events, from a probe step,
-        # per dtype and device; the circuit's hash while none of its tensors changes
-        self._checked: set[tuple] = set()
-        #: the run's circuit tensors, by address, in-place version, dtype and shape
-        self._tensors_key: tuple = ()
-        #: the circuit's tensors that require a gradient (a run steps eagerly where any does)
-        self._grad: list[str] = []
-        self._probed: dict[tuple, dict[str, tuple[int, torch.dtype, torch.dtype]]] = {}
-        self._hash: tuple[tuple, str] | None = None
         self.body = body
         self._command = PortRef(body_block, BODY_INPUT)
         if body is not None:
@@ -193,328 +139,60 @@ class Simulator:
                 raise ValueError(
                     f"control_steps must be >= 1 and divide every={self.every}, got control_steps={control_steps}"
                 )
-            self.chunk = int(control_steps)
-            if self.requested is Mode.FUSED:
-                self._coupled_steps = min(max(1, int(chunk) // self.every), MAX_SAMPLES_PER_CALL) * self.every
+        #: how chunks are stepped in the mode asked for, and where it fell back to
+        self.strategy = SteppingStrategy(
+            circuit,
+            self.dt,
+            method,
+            self.record_keys,
+            self.every,
+            int(chunk),
+            mode_of(stepping),
+            self.event_slots,
+            None if threads is None else int(threads),
+            body,
+            self._command,
+            None if control_steps is None else int(control_steps),
+        )
+        #: one step, a chunk unrolled, a chunk as a loop (pure; see :class:`SteppingStrategy`)
+        self.step, self.advance, self.advance_loop = (
+            self.strategy.step,
+            self.strategy.advance,
+            self.strategy.advance_loop,
+        )
+        # what a run finds out once (a short run, an environment's step, pays it once): the
+        # shapes the blocks compute per batch, dtype and device; the circuit's hash while none
+        # of its tensors changes
+        self._checked: set[tuple] = set()
+        #: the run's circuit tensors, by address, in-place version, dtype and shape
+        self._tensors_key: tuple = ()
+        self._hash: tuple[tuple, str] | None = None
 
-    # -- the pure stepping functions ------------------------------------------------------------
-    def step(self, yc: Tensor, yd: Tensor, t: Tensor | float) -> tuple[Tensor, Tensor, dict[str, Event]]:
-        """One step from ``t``: integrate the continuous state with the discrete state held, then
-        run the discrete updates. Pure; returns the new flat state and the step's events."""
-        yc1 = self._integrator(lambda _t, y: self.circuit.derivative(y, yd), t, yc, self.dt)
-        return self.circuit.update(yc, yd, yc1, yd, torch.as_tensor(t, dtype=torch.float64), self.dt)
+    @property
+    def requested(self) -> Mode:
+        """The mode asked for; what runs is :attr:`stepping`."""
+        return self.strategy.requested
+
+    @property
+    def stepping(self) -> Mode:
+        """The mode that steps now: the one asked for, or where it fell back to."""
+        return self.strategy.stepping
+
+    @property
+    def fallbacks(self) -> list[str]:
+        """Each step down the fallback chain so far, ``"from -> to: why"`` (saved in the runs' meta)."""
+        return self.strategy.fallbacks
+
+    @property
+    def chunk(self) -> int:
+        """Steps per call of the stepping function (samples fall on chunk ends)."""
+        return self.strategy.chunk
 
     def step_state(self, state: TensorDict, t: float) -> tuple[TensorDict, dict[str, Event]]:
         """One step on a state TensorDict (convenient, not fast)."""
         yc, yd = self.circuit.pack(state)
         yc, yd, events = self.step(yc, yd, torch.tensor(t, dtype=torch.float64))
         return self.circuit.to_tensordict(yc, yd), events
-
-    def advance(
-        self, yc: Tensor, yd: Tensor, t0: Tensor, n: int
-    ) -> tuple[Tensor, Tensor, dict[str, tuple[Tensor, Tensor, Tensor]], Tensor]:
-        """``n`` steps from ``t0``: the new state, the events stacked ``[n, B, ...]`` and whether
-        the state stayed finite."""
-        stacked: dict[str, list[Event]] = {}
-        for i in range(n):
-            yc, yd, events = self.step(yc, yd, t0 + i * self.dt)
-            for name, e in events.items():
-                stacked.setdefault(name, []).append(e)
-        events_out = {
-            name: (
-                torch.stack([e.mask for e in es]),
-                torch.stack([e.time for e in es]),
-                torch.stack([e.values for e in es]),
-            )
-            for name, es in stacked.items()
-        }
-        finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
-        return yc, yd, events_out, finite
-
-    def advance_loop(
-        self, yc: Tensor, yd: Tensor, t0: Tensor, n: Tensor
-    ) -> tuple[Tensor, Tensor, dict[str, tuple[Tensor, Tensor, Tensor, Tensor]], tuple[Tensor, ...], Tensor]:
-        """``n`` (a 0-d int64 tensor) steps from ``t0`` in a ``while_loop``, bitwise equal to
-        :meth:`advance` when not compiled. Events come back per kind as ``(count [B], step [S, B],
-        time [S, B], values [S, B, K])``: the first ``S = event_slots`` events of each system, at
-        the step index (from 0) where they happened, and how many there were (more than ``S``:
-        some are missing, and the caller must step the chunk again with :meth:`advance`). Also
-        returns the recorded keys' values at the end (read in the same call: an eager read costs
-        milliseconds, many steps' worth) and whether the state stayed finite."""
-        batch = yc.shape[-1]
-        slots = torch.arange(self.event_slots, device=yc.device)[:, None]
-        names = list(self._event_specs)
-        buffers = []
-        for name in names:
-            width, vtype, ttype = self._event_specs[name]
-            buffers += [
-                torch.zeros(batch, dtype=torch.int64, device=yc.device),
-                torch.zeros(self.event_slots, batch, dtype=torch.int64, device=yc.device),
-                torch.zeros(self.event_slots, batch, dtype=ttype, device=yc.device),
-                torch.zeros(self.event_slots, batch, width, dtype=vtype, device=yc.device),
-            ]
-
-        # the loop carries flat copies: a carried value must keep its layout exactly, and a
-        # step may return a transposed view, or a size-1 dimension with another stride
-        shapes = [yc.shape, yd.shape] + [b.shape for b in buffers]
-
-        def cond(i, *flat):
-            return i < n
-
-        def body(i, *flat):
-            yc, yd, *buffers = (x.reshape(shape) for x, shape in zip(flat, shapes, strict=True))
-            # t0 + i * dt as in advance (int to double, then one product): the same times, bit for bit
-            yc, yd, events = self.step(yc, yd, t0 + i.to(torch.float64) * self.dt)
-            out = []
-            for k, name in enumerate(names):
-                count, step, time, values = buffers[4 * k : 4 * k + 4]
-                e = events[name]
-                put = e.mask[None, :] & (slots == count[None, :])
-                out += [
-                    count + e.mask.to(torch.int64),
-                    torch.where(put, i, step),
-                    torch.where(put, e.time[None, :], time),
-                    torch.where(put[..., None], e.values[None], values),
-                ]
-            flat = (x.contiguous().reshape(-1) for x in (yc, yd, *out))
-            # while_loop refuses a carried value returned as it came (a circuit without discrete
-            # state returns yd unchanged): a copy, which inductor elides
-            return (i + 1, *(x.clone() for x in flat)) if torch.compiler.is_compiling() else (i + 1, *flat)
-
-        i0 = torch.zeros((), dtype=torch.int64, device=yc.device)
-        carried = (i0, *(x.contiguous().reshape(-1) for x in (yc, yd, *buffers)))
-        if torch.compiler.is_compiling():
-            carried = while_loop(cond, body, carried)
-        else:
-            # eager: the same body in a Python loop (an eager while_loop would trace it with dynamo)
-            while cond(*carried):
-                carried = body(*carried)
-        yc, yd, *buffers = (x.reshape(shape) for x, shape in zip(carried[1:], shapes, strict=True))
-        events_out = {name: tuple(buffers[4 * k : 4 * k + 4]) for k, name in enumerate(names)}
-        samples = tuple(self.circuit.read(self.record_keys, yc, yd).values())
-        finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
-        return yc, yd, events_out, samples, finite
-
-    @property
-    def stepping(self) -> Mode:
-        """The mode that steps now: the one asked for, or where it fell back to."""
-        if self._compile == "fused":
-            return Mode.FUSED_BODY if self._coupled is not None and self._coupled_steps else Mode.FUSED
-        if self._compile:
-            return Mode.COMPILED if self._compile == "cpp_wrapper" else Mode.UNROLLED
-        return Mode.LOOP if self._loop else Mode.EAGER
-
-    def _fall_back(self, reason: str, to: Mode) -> None:
-        """Step on the slower mode ``to`` from now on, with one warning naming ``reason``."""
-        warnings.warn(f"{reason}; stepping {to} instead", stacklevel=4)
-        self.fallbacks.append(f"{self.stepping} -> {to}: {reason}")
-        (self._compile, self._loop), self._compiled = _PATHS[to], None
-        self._coupled_steps = 0
-        if self._samples_per_call > 1:
-            self.chunk = largest_divisor_at_most(self.every, self._requested_chunk)
-            self._samples_per_call = 1
-
-    def _call(self, advance, *args):
-        """``advance(*args)``; where torch.compile fails in it (it compiles at the first call, and
-        may fail from deep inside torch), the same call stepped eagerly, and eager from then on."""
-        try:
-            return advance(*args)
-        except Exception as error:
-            if advance is not self._compiled or isinstance(advance, FusedStepper):
-                raise
-            lines = [line.strip() for line in str(error).splitlines() if line.strip()]
-            self._fall_back(
-                f"torch.compile failed on this circuit ({type(error).__name__}: {' '.join(lines[:3])})",
-                Mode.LOOP if self._loop else Mode.EAGER,
-            )
-            return (self.advance_loop if self._loop else self.advance)(*args)
-
-    def _advance_fn(self, n: int, yc: Tensor, yd: Tensor):
-        if self._compile and self._grad:
-            self._fall_back(
-                f"{', '.join(self._grad)} require(s) a gradient, which only eager stepping gives",
-                Mode.LOOP if self._loop else Mode.EAGER,
-            )
-        if self._compile == "fused" and not (self._compiled is not None and self._compiled.fits(yc, yd)):
-            try:
-                self._compiled = FusedStepper(
-                    self.step,
-                    self._fused_reads,
-                    self.circuit,
-                    yc,
-                    yd,
-                    list(self._event_specs),
-                    self._fused_slots(),
-                    self.dt,
-                    samples=self._samples_per_call,
-                    every=self.every,
-                    threads=self.threads,
-                )
-            except FusionError as error:
-                self._fall_back(str(error), Mode.COMPILED)
-        if self._loop:
-            if not self._compile:
-                return self.advance_loop
-        elif not self._compile or n != self.chunk:
-            return self.advance
-        if self._compiled is None:
-            # dynamo keeps its compiled graphs per code object, so every circuit compiled in one
-            # process (a sweep's dozen) counts against one limit, past which it silently runs eager
-            torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 256)
-            torch._dynamo.config.accumulated_recompile_limit = max(
-                torch._dynamo.config.accumulated_recompile_limit, 4096
-            )
-            options = {"cpp_wrapper": True} if self._compile == "cpp_wrapper" else None
-            fn = self.advance_loop if self._loop else self.advance
-            self._compiled = torch.compile(fn, dynamic=False, options=options)
-        return self._compiled
-
-    def _fused_slots(self, coupled: bool = False) -> int:
-        """Event slots of each kind per system in one fused call (of the co-simulation)."""
-        steps, samples = (self._coupled_steps, self._coupled_steps // self.every) if coupled else (self.chunk, 1)
-        return self.event_slots * max(samples, self._samples_per_call, math.ceil(steps / FUSED_SLOT_STEPS))
-
-    def _coupled_stepper(self, yc: Tensor, yd: Tensor) -> FusedStepper | None:
-        """The fused co-simulation, built on first use; ``None`` where the step cannot be fused."""
-        if self._coupled is None or not self._coupled.fits(yc, yd):
-            coupling = Coupling(
-                tuple(self.circuit.discrete_rows(self._command.block, BODY_OUTPUTS)),
-                lambda yc, yd: self.circuit.input_value(self._command, yc, yd),
-                self.chunk,
-            )
-            try:
-                self._coupled = FusedStepper(
-                    self.step,
-                    lambda yc, yd: list(self.circuit.read(self.record_keys, yc, yd).values()),
-                    self.circuit,
-                    yc,
-                    yd,
-                    list(self._event_specs),
-                    self._fused_slots(coupled=True),
-                    self.dt,
-                    samples=self._coupled_steps // self.every,
-                    every=self.every,
-                    threads=self.threads,
-                    coupling=coupling,
-                )
-            except FusionError as error:
-                warnings.warn(f"{error}; the body advances between fused neural steps instead", stacklevel=3)
-                self.fallbacks.append(f"{Mode.FUSED_BODY} -> {Mode.FUSED}: {error}")
-                self._coupled_steps = 0
-                return None
-        return self._coupled
-
-    def _coupled_chunk(self, yc: Tensor, yd: Tensor, t0: float, done: int, steps: int, skip: int):
-        """A call of the fused co-simulation from step ``done``: its steps, the new state, the
-        event rows, the samples (``[S, B, ...]``) and whether the state stayed finite; ``None``
-        where it does not apply (no C body, a body change within the next control step, or a
-        stretch whose events overflowed the slots: it runs a control step per call)."""
-        if not self._coupled_steps or done < self._separate_until:
-            return None
-        found = self.body.compiled(self.chunk * self.dt)
-        stepper = self._coupled_stepper(yc, yd) if found is not None else None
-        if stepper is None:
-            return None
-        body, acts = found
-        n = min(self._coupled_steps - skip, steps - done) // self.chunk * self.chunk
-        if acts is not None:
-            n = min(n, acts * self.chunk)
-        if n < self.chunk:
-            return None
-        saved = self.body.get_state()  # to step again if the events overflow their slots
-        yc_new, yd_new, events, samples, finite, failed = stepper(
-            yc, yd, torch.tensor(t0, dtype=torch.float64), torch.tensor(n, dtype=torch.int64), skip, body, done
-        )
-        if not bool(finite):
-            return n, yc_new, yd_new, [], None, finite
-        body.finish(n // self.chunk, failed)
-        most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
-        if any(m > stepper.slots for m in most):
-            self.body.set_state(saved)
-            self._separate_until = done + n
-            return None
-        happened = {name: e for (name, e), m in zip(events.items(), most, strict=True) if m}
-        read = dict(zip(self._keys, samples, strict=True))
-        return n, yc_new, yd_new, self._loop_rows(happened, yc.shape[-1]), read, finite
-
-    def _fused_reads(self, yc: Tensor, yd: Tensor) -> list[Tensor]:
-        """What the fused step returns at the end of a chunk: the recorded values and, in a
-        co-simulation, the held body's command."""
-        reads = list(self.circuit.read(self.record_keys, yc, yd).values())
-        return reads + ([self.circuit.input_value(self._command, yc, yd)] if self.body is not None else [])
-
-    def _command_value(self, yc: Tensor, yd: Tensor) -> Tensor:
-        """The held body's command at ``(yc, yd)``, the end of the last chunk."""
-        if self._held_command is not None:
-            return self._held_command
-        return self.circuit.input_value(self._command, yc, yd)
-
-    def _chunk(self, yc: Tensor, yd: Tensor, t0: float, done: int, n: int, skip: int = 0) -> tuple:
-        """One chunk of ``n`` steps: the new state, the event rows ``(name, batch, time, values)``
-        in step order (then batch order), the recorded values at the end (``None``: not read;
-        with several samples per call, each value ``[S, B, ...]`` holding the chunk's samples,
-        ``skip`` steps after the last one before it) and whether the state stayed finite. The
-        chunk starts ``done`` steps after the run's start ``t0``."""
-        t_start = t0 + done * self.dt
-        t = torch.tensor(t_start, dtype=torch.float64)
-        self._held_command = None
-        if self._loop:
-            advance = self._advance_fn(n, yc, yd)
-            fused = isinstance(advance, FusedStepper)
-            steps = torch.tensor(n, dtype=torch.int64)
-            yc_new, yd_new, events, samples, finite = (
-                advance(yc, yd, torch.tensor(t0, dtype=torch.float64), steps, skip, None, done)
-                if fused
-                else self._call(advance, yc, yd, t, steps)
-            )
-            if fused and self.body is not None:
-                *samples, command = samples
-                self._held_command = command.clone()
-            slots = self._fused_slots() if fused else self.event_slots
-            # the most events of each kind a system had (one small op for all kinds: per chunk, it counts)
-            most = torch.stack([count for count, *_ in events.values()]).amax(dim=1).tolist() if events else []
-            if all(m <= slots for m in most):
-                read = dict(zip(self._keys, samples, strict=True))
-                happened = {name: e for (name, e), m in zip(events.items(), most, strict=True) if m}
-                return yc_new, yd_new, self._loop_rows(happened, yc.shape[-1]), read, finite
-            # more events than slots in this chunk: step it again unrolled, so that none is lost
-        unrolled = self.advance if self._loop else self._advance_fn(n, yc, yd)
-        if self._samples_per_call == 1:
-            yc_new, yd_new, events, finite = self._call(unrolled, yc, yd, t, n)
-            return yc_new, yd_new, self._unrolled_rows(events), None, finite
-        # a chunk of several samples: in pieces that end where samples are due, each one read
-        rows, reads, moved, finite = [], [], 0, torch.tensor(True)
-        while moved < n:
-            k = min(self.every - (skip + moved) % self.every, n - moved)
-            yc, yd, events, ok = unrolled(yc, yd, torch.tensor(t_start + moved * self.dt, dtype=torch.float64), k)
-            rows += self._unrolled_rows(events)
-            finite = finite & ok
-            moved += k
-            if (skip + moved) % self.every == 0:
-                reads.append(self._read(yc, yd))
-        read = {key: torch.stack([r[key] for r in reads]) for key in self._keys} if reads else None
-        return yc, yd, rows, read, finite
-
-    @staticmethod
-    def _unrolled_rows(events: dict) -> list[tuple[str, Tensor, Tensor, Tensor]]:
-        """The event rows of an unrolled chunk's stacked events, in step order (then batch order)."""
-        rows = []
-        for name, (mask, at, values) in events.items():
-            step_idx, b_idx = mask.nonzero(as_tuple=True)
-            if step_idx.numel():
-                rows.append((name, b_idx, at[step_idx, b_idx], values[step_idx, b_idx]))
-        return rows
-
-    @staticmethod
-    def _loop_rows(events: dict, batch: int) -> list[tuple[str, Tensor, Tensor, Tensor]]:
-        rows = []
-        for name, (count, step, at, values) in events.items():
-            slot_idx, b_idx = (torch.arange(step.shape[0])[:, None] < count[None, :]).nonzero(as_tuple=True)
-            if slot_idx.numel():
-                order = torch.argsort(step[slot_idx, b_idx] * batch + b_idx)
-                s, b = slot_idx[order], b_idx[order]
-                rows.append((name, b, at[s, b], values[s, b]))
-        return rows
 
     def steps_of(self, duration: float) -> int:
         """The steps :meth:`run` takes for ``duration`` seconds."""
@@ -556,11 +234,11 @@ class Simulator:
             raise ValueError(f"t0 must be finite, got {t0}")
         steps = self.steps_of(duration)
         yc, yd = self._prepare(state)
-        widths = self._event_widths(yc, yd, t0)
+        widths = self.strategy.event_widths(yc, yd, t0)
         info = self._configuration(yc, t0, duration) | (meta or {})
         shape = (batch_of(yc), n_samples(steps, self.every))
         recorder = Recorder(out_dir, *shape, self._shapes, widths, yc.dtype, info, fsync=fsync)
-        recorder.sample(t0, self._read(yc, yd))
+        recorder.sample(t0, self.strategy.read(yc, yd))
         if recorder.path is not None:
             recorder.flush(self.circuit.to_tensordict(yc, yd), t0, 0, False, self._body_state())
         return self._stream(recorder, yc, yd, t0, steps, 0, progress)
@@ -599,7 +277,7 @@ class Simulator:
             )
         yc, yd = self._prepare(saved.state)
         t0, duration = saved.meta["t0"], saved.meta["duration"]
-        events = self._event_widths(yc, yd, t0)  # first: it settles the mode the configuration names
+        events = self.strategy.event_widths(yc, yd, t0)  # first: it settles the mode the configuration names
         current = self._configuration(yc, t0, duration) | {"events": events}
         found = differences(saved.meta, current, current)
         if found and not allow_mismatch:
@@ -634,10 +312,10 @@ class Simulator:
         yc, yd = self.circuit.pack(state)
         self.circuit.to(dtype=yc.dtype, device=yc.device)
         tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())  # cast by circuit.to
-        self._grad = self.circuit.requiring_grad() if any(t.requires_grad for t in tensors) else []
-        if self.body is not None and self._grad:
+        self.strategy.needs_grad = self.circuit.requiring_grad() if any(t.requires_grad for t in tensors) else []
+        if self.body is not None and self.strategy.needs_grad:
             raise ValueError(
-                f"{', '.join(self._grad)} require(s) a gradient, but the body"
+                f"{', '.join(self.strategy.needs_grad)} require(s) a gradient, but the body"
                 f" {type(self.body).__name__} advances outside torch (MuJoCo is not differentiable), so no"
                 " gradient flows through it: differentiate a circuit with a native body (e.g. the mass-spring)"
             )
@@ -702,7 +380,7 @@ class Simulator:
                 t_start = t0 + done * self.dt
                 stepping = self.body is not None  # the fused co-simulation moves it inside
                 # a body that fails in a chunk leaves the last state at t_start, where the records end
-                coupled = self._coupled_chunk(yc, yd, t0, done, steps, skip) if self.body is not None else None
+                coupled = self.strategy.coupled_chunk(yc, yd, t0, done, steps, skip) if self.body is not None else None
                 if coupled is not None:
                     n, yc_new, yd_new, rows, samples, finite = coupled
                     if not bool(finite):
@@ -713,25 +391,25 @@ class Simulator:
                     n = min(self.chunk, steps - done)
                     if self.body is not None:
                         yc, yd = self.circuit.assign(yc, yd, self._command.block, self.body.observe())
-                    yc_new, yd_new, rows, samples, finite = self._chunk(yc, yd, t0, done, n, skip)
+                    yc_new, yd_new, rows, samples, finite = self.strategy.advance_chunk(yc, yd, t0, done, n, skip)
                     if not bool(finite):
                         self._fail(recorder, yc, yd, yc_new, yd_new, t_start, done, n)
                     if self.body is not None:
                         stepping = True
-                        self.body.advance(self._command_value(yc_new, yd_new), n * self.dt)
+                        self.body.advance(self.strategy.command_value(yc_new, yd_new), n * self.dt)
                 due = (skip + n) // self.every  # samples in this chunk
                 yc, yd = yc_new, yd_new
                 done += n
                 stepping = False
                 for name, b_idx, t, v in rows:
                     recorder.events(name, b_idx, t, v)
-                if due and samples is not None and (self._samples_per_call > 1 or coupled is not None):
+                if due and samples is not None and (self.strategy.samples_per_call > 1 or coupled is not None):
                     first = done - n - skip + self.every
                     times = [t0 + (first + j * self.every) * self.dt for j in range(due)]
                     recorder.sample_many(times, {k: v[:due] for k, v in samples.items()})
                 elif due:
                     # the unrolled chunk reads eagerly: one compiled graph per chunk is enough
-                    recorder.sample(t0 + done * self.dt, samples if samples is not None else self._read(yc, yd))
+                    recorder.sample(t0 + done * self.dt, samples if samples is not None else self.strategy.read(yc, yd))
                 bar.update(n)
                 if recorder.path is not None and time.monotonic() - last_save >= self.checkpoint_seconds:
                     state = self.circuit.to_tensordict(yc, yd)
@@ -761,37 +439,12 @@ class Simulator:
             f" of {self.dt:g} s with the body's outputs held, then the body advances (physics step {physics} s)"
         )
 
-    def _read(self, yc: Tensor, yd: Tensor) -> dict[tuple[str, str], Tensor]:
-        return {(k.block, k.port): v for k, v in self.circuit.read(self.record_keys, yc, yd).items()}
-
     def _circuit_hash(self) -> str:
         """:func:`~neurobody.versioning.circuit_hash`, computed again only where a tensor of the
         circuit is another or was written in place (its version counter)."""
         if self._hash is None or self._hash[0] != self._tensors_key:
             self._hash = (self._tensors_key, circuit_hash(self.circuit))
         return self._hash[1]
-
-    def _event_widths(self, yc: Tensor, yd: Tensor, t0: float) -> dict[str, int]:
-        """The events the circuit emits and their widths, from one probe step (once per dtype and
-        device: they do not depend on the values)."""
-        if (yc.dtype, yc.device) not in self._probed:
-            _, _, events = self.step(yc, yd, torch.tensor(t0, dtype=torch.float64))
-            specs = {n: (int(e.values.shape[-1]), e.values.dtype, e.time.dtype) for n, e in events.items()}
-            self._probed[yc.dtype, yc.device] = specs
-        self._event_specs = self._probed[yc.dtype, yc.device]
-        if self._compile:
-            # compile now, before the run's description is written, so that it names the mode
-            # that runs: a step that cannot be fused runs "compiled", one that
-            # torch.compile fails on eagerly (a probe chunk, whose result is dropped)
-            if self._coupled_steps and self.body.compiled(self.chunk * self.dt) is not None:
-                self._coupled_stepper(yc, yd)  # the co-simulation's fallback, too, is in the meta
-            advance = self._advance_fn(self.chunk, yc, yd)
-            if isinstance(advance, FusedStepper):
-                advance.refresh()  # the run's circuit.to() may have replaced buffers
-            elif advance is self._compiled:
-                t = torch.tensor(t0, dtype=torch.float64)
-                self._call(advance, yc, yd, t, torch.tensor(self.chunk) if self._loop else self.chunk)
-        return {name: spec[0] for name, spec in self._event_specs.items()}
 
     def _fail(
         self, recorder: Recorder, yc, yd, yc_bad, yd_bad, t_start: float, done: int, n: int, with_body: bool = True

@@ -16,7 +16,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import re
+import sys
 import types
 import typing
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -250,9 +252,24 @@ def config_defaults(p: argparse.ArgumentParser, path: Path) -> dict[str, Any]:
     return {k: v for k, v in values.items() if k in dests}
 
 
+def log_to_console() -> None:
+    """Show the library's messages (the ``neurobody`` logger, INFO and above) on standard output,
+    as a recipe's output; calling it again replaces the handler (standard output may have
+    changed)."""
+    logger = logging.getLogger("neurobody")
+    for handler in [h for h in logger.handlers if getattr(h, "neurobody_console", False)]:
+        logger.removeHandler(handler)
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    handler.neurobody_console = True
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+
+
 def parse(p: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse ``argv`` with ``p`` and ``--config`` (:func:`add_config_argument`): the file's values
-    under the options given."""
+    under the options given; the library's messages go to standard output (:func:`log_to_console`)."""
+    log_to_console()
     add_config_argument(p)
     args = p.parse_args(argv)
     if args.config is None:
@@ -264,7 +281,9 @@ def parse(p: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> argp
 def parse_study(p: argparse.ArgumentParser, argv: Sequence[str] | None) -> tuple[argparse.Namespace, bool]:
     """:func:`~neurobody.experiments.runs.parse_resumable` (``--resume RUN``) with ``--config``:
     a study started with ``--config FILE`` keeps it in its command line, so it resumes with FILE's
-    values. Returns the options and whether they resume."""
+    values. Returns the options and whether they resume; the library's messages go to standard
+    output (:func:`log_to_console`)."""
+    log_to_console()
     add_config_argument(p)
     args, resume = parse_resumable(p, argv)
     if args.config is None:

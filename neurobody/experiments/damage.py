@@ -32,6 +32,7 @@ replays' E equal the exploration's, ``replay_max_abs_E_difference``);
 
 from __future__ import annotations
 
+import logging
 import math
 import statistics
 import time
@@ -67,6 +68,8 @@ from .robot_engine import (
 from .robot_registry import Robot
 from .robots import robot_parser, robot_settings
 from .runs import new_study
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["DamageSettings", "DamageStudy", "SystemRecovery", "damage_main", "explore_damage", "plot_damage_figures"]
 
@@ -395,10 +398,10 @@ def damage_main(
     result.save(out / "summary.json")
     for kind in ("basic", "learning"):
         st = result.statistics[kind]
-        print(
+        logger.info(
             f"{robot.name} {kind}: {st['recovered']} of {st['impaired']} impaired systems (of {st['systems']}) "
             f"recovered {damage.fraction:g} E_pre; recovery time {st['recovery_time_s']}; regained "
             f"{st['regained']}; new gaits {st['new_gaits']} of {st['gaits_compared']}"
         )
-    print(f"wrote {out}")
+    logger.info(f"wrote {out}")
     return result.to_json()

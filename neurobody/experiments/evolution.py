@@ -40,6 +40,7 @@ The exploration side is a robot exploration's output folder (``summary.json`` an
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import time
@@ -62,6 +63,8 @@ from .robot_engine import STEPPING, RobotSettings, calibrated_scale, check_stepp
 from .robot_registry import Robot
 from .robots import RobotExploration, explore_robot
 from .runs import new_study
+
+logger = logging.getLogger(__name__)
 
 __all__ = [
     "GENERATIONS_LOG",
@@ -243,7 +246,9 @@ def evolve(
         if log is not None and g >= len(saved["e"]):
             _save_generations(log, {"e": e, "limbs": limbs, "vectors": vectors})
         if progress:
-            print(f"{robot.name} CMA-ES generation {g + 1}/{generations}: best E so far {np.nanmax(np.stack(e)):.3f}")
+            logger.info(
+                f"{robot.name} CMA-ES generation {g + 1}/{generations}: best E so far {np.nanmax(np.stack(e)):.3f}"
+            )
     evaluator.close()
     e_all, limbs_all, vectors_all = (np.concatenate(v, axis=1) for v in (e, limbs, vectors))
     top = np.nanargmax(e_all, axis=1)
@@ -549,7 +554,7 @@ def evolution_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | N
     result.save(out / "summary.json")
     np.savez_compressed(out / "cma_es_episodes.npz", **result.figures["episodes"])
     c, b, lr = result.cma_es, result.exploration_basic, result.exploration_learning
-    print(
+    logger.info(
         f"{robot.name}: CMA-ES ({settings.mode}, {settings.seeds} runs x {result.budget_s:g} s) best E median"
         f" {c['best_E_median']} (re-measured: {np.median(result.cma_es_best_verified_E):.3f}), exploration in"
         f" stable visits: basic {b['best_E_median']}, learning"

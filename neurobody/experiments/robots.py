@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -95,6 +96,8 @@ from .robot_engine import (
 )
 from .robot_registry import Robot
 from .runs import new_study
+
+logger = logging.getLogger(__name__)
 
 __all__ = [
     "RobotExploration",
@@ -288,8 +291,8 @@ def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None 
     args, resume = parse_study(p, argv)
     if args.analyse is not None:
         found = analyse_run(robot, args.analyse)
-        print(f"{robot.name}: statistics of {args.analyse} written to {args.analyse / 'statistics.json'}")
-        print("\n".join(statistics_lines(found["seed_statistics"], found["stall"])))
+        logger.info(f"{robot.name}: statistics of {args.analyse} written to {args.analyse / 'statistics.json'}")
+        logger.info("\n".join(statistics_lines(found["seed_statistics"], found["stall"])))
         return found
     out, settings = robot_settings(p, args)
     new_study(out, args, resume)
@@ -299,10 +302,10 @@ def robot_main(robot: Robot, argv: Sequence[str] | None = None, doc: str | None 
     result.save(out / "summary.json")
     (out / "statistics.md").write_text(statistics_tables(result.seed_statistics, result.stall))
     best = result.best_E_in_a_visit
-    print(
+    logger.info(
         f"{robot.name}: {settings.seeds} systems over {result.simulated_time_s:g} s; best E in a visit: basic "
         f"{best['basic']}, learning {best['learning']}; "
         f"best behaviour straightness {result.best_behaviour['window_path']['straightness']:.2f}; wrote {out}"
     )
-    print("\n".join(statistics_lines(result.seed_statistics, result.stall)))
+    logger.info("\n".join(statistics_lines(result.seed_statistics, result.stall)))
     return result.to_json()

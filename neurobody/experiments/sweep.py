@@ -29,6 +29,7 @@ only there share those runs (``landscape_runs_shared_by``).
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from collections.abc import Sequence
@@ -53,6 +54,8 @@ from .massspring import massspring_circuit
 from .parallel import Workers, map_batches
 from .results import Result, strict_json, unsaved
 from .runs import DEFAULT_STEPPING, Stepping, run_batch
+
+logger = logging.getLogger(__name__)
 
 __all__ = [
     "BATCHED",
@@ -294,7 +297,7 @@ def _landscape_batch(
     phases = torch.cat([grid_phases, wander_phases]).repeat(len(units), 1)
     circuit = massspring_circuit(config, initial_phase=phases)
     sim = Simulator(circuit, s.dt, record=["body.com_pos"], every=s.every, **stepping.options())
-    print(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
+    logger.info(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
     start = time.perf_counter()
     folder, label = Path(out) / "runs" / f"landscape_{i}", f"landscape {units}"
     # always reused or resumed where found: the folder holds only this batch's run, and a task
@@ -365,7 +368,7 @@ def _exploration_batch(
     )
     per_unit = 2 * ex.seeds
     config = batch_config([configs[u[0]] for u in units], per_unit)
-    print(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
+    logger.info(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
     folder = Path(out) / "runs" / f"explore_{i}" / "run"
     # resume=True whatever the sweep's: a task run again finishes what its first attempt saved
     run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=True, label=f"explore {units}")

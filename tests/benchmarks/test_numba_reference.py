@@ -65,7 +65,7 @@ def test_body_matches_massspring_block(setup):
     dy = np.empty(nb.offsets.py_func(3)[-2])
     scratch = [np.empty(w) for w in (3, 3, 3, 3, 6, 3, 3, 3, 3)]
     for b in range(4):
-        nb._rhs(state[b], dy, 3, params, anc, 0.0, *scratch)
+        nb.rhs(state[b], dy, 3, params, anc, 0.0, *scratch)
         np.testing.assert_allclose(dy[2:4], body.derivative(views, command)["vel"][b].numpy(), rtol=1e-13, atol=1e-14)
 
 

@@ -295,7 +295,7 @@ def _assert_same(a: Run, b: Run) -> None:
 
 def _interrupt(sim: Simulator, folder: Path, at_chunk: int = 8, state=None) -> None:
     """Run the crash circuit into ``folder`` and press Ctrl-C before chunk ``at_chunk``."""
-    real, calls = sim._chunk, [0]
+    real, calls = sim.strategy.advance_chunk, [0]
 
     def chunk(*args):
         calls[0] += 1
@@ -303,10 +303,10 @@ def _interrupt(sim: Simulator, folder: Path, at_chunk: int = 8, state=None) -> N
             raise KeyboardInterrupt
         return real(*args)
 
-    sim._chunk = chunk
+    sim.strategy.advance_chunk = chunk
     with pytest.raises(KeyboardInterrupt):
         sim.run(sim.circuit.initial_state(3) if state is None else state, child.STEPS * child.DT, out_dir=folder)
-    sim._chunk = real
+    sim.strategy.advance_chunk = real
 
 
 def test_output_folder_not_empty(tmp_path):

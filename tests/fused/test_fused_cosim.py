@@ -134,7 +134,7 @@ def test_events_that_overflow_their_slots_are_stepped_again():
     # one slot per kind and call of one sample every 4 s: the reference CPG crosses zero two or
     # three times in a call (its period is 1.62 s)
     fast, slow, sim = run_both(arm, 8.0, every=400, samples=1, event_slots=1)
-    assert sim._separate_until > 0  # some call overflowed and was stepped a control step at a time
+    assert sim.strategy.separate_until > 0  # some call overflowed and was stepped a control step at a time
     assert_same(fast, slow)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +24,8 @@ from .claims import rejudge
 from .plots import plot_exploration_figures
 from .run import exploration_study
 from .settings import DEFAULT_PRESET, MAIN_JOB, PAPER_SCALE, QUICK, ExplorationSettings
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["READINGS", "exploration_main", "exploration_parser", "reading_config"]
 
@@ -132,24 +135,24 @@ def exploration_main(argv: Sequence[str] | None = None, doc: str | None = None) 
         (args.analyse / "claims.json").write_text(json.dumps(judged, indent=1, default=float))
         table = claims_table(judged["claims"])
         (args.analyse / "claims.md").write_text(table + "\n")
-        print(f"configuration: {judged['configuration']}; unsourced departures: {judged['unsourced'] or 'none'}")
-        print(table)
+        logger.info(f"configuration: {judged['configuration']}; unsourced departures: {judged['unsourced'] or 'none'}")
+        logger.info(table)
         return judged
     new_out_folder(args.out)
     configuration, config = reading_config(args)
     study = exploration_study(config, args.out, settings, stepping, configuration)
     plot_exploration_figures(study, args.out)
-    logger = make_logger(args.logger, args.out / "logs", "exploration")
-    if logger is not None:
-        log_exploration(study, logger, config.dt)
+    metrics_logger = make_logger(args.logger, args.out / "logs", "exploration")
+    if metrics_logger is not None:
+        log_exploration(study, metrics_logger, config.dt)
     study.save(args.out / "summary.json")
     timing = study.exploration
-    print(
+    logger.info(
         f"exploration: compile {timing['compile_s']:.0f} s, run {timing['wall_s']:.0f} s,"
         f" {timing['system_steps_per_s']:.0f} system-steps/s ({timing['us_per_batch_step']:.0f} us per batch step)"
     )
     (args.out / "claims.md").write_text(study.table + "\n")
-    print(f"configuration: {configuration}; {config.departure_note(None)}")
-    print(study.table)
-    print(f"wrote {args.out}/fig6-9 PNGs, visits.csv, summary.json")
+    logger.info(f"configuration: {configuration}; {config.departure_note(None)}")
+    logger.info(study.table)
+    logger.info(f"wrote {args.out}/fig6-9 PNGs, visits.csv, summary.json")
     return study.to_json()
