@@ -66,6 +66,7 @@ __all__ = [
     "frames_to_render",
     "learning_split",
     "one_thread",
+    "open_loop_config",
     "replay",
     "robot_config",
     "run_exploration",
@@ -226,12 +227,19 @@ def robot_config(tau: float, preset: str = "working", **changes) -> PaperConfig:
     return PRESETS[preset](performance="speed", tau=tau, period=PERIOD * tau, **changes)
 
 
+def open_loop_config(tau: float, preset: str = "working", **changes) -> PaperConfig:
+    """:func:`robot_config` with the CPGs open loop: their sensory input cut (``hold_pattern``, eq
+    4's SAM input disconnected), mu held at 0 (eq 8's stable z, no bifurcation) and no reflex
+    learning, so the CPGs keep their initial phases (section 4.4's fixation)."""
+    return robot_config(tau, preset, fixed_mu=0.0, learning=0.0, hold_pattern=True, **changes)
+
+
 def calibrate(robot: Robot, tau: float, control_steps: int) -> dict:
     """The hand-set gait's speed (m/s) and straightness: :attr:`Robot.gait_phases` held
     (section 4.4's fixation: the CPGs' sensory input cut, mu = 0, no learning) for
     :data:`CALIBRATION_PERIODS` periods, measured after :data:`CALIBRATION_TRANSIENT`."""
     body = robot.make_body(1)
-    config = robot_config(tau, fixed_mu=0.0, learning=0.0, hold_pattern=True)
+    config = open_loop_config(tau)
     phases = torch.tensor([robot.gait_phases], dtype=torch.float64)
     circuit = paper_circuit(HeldBody.like(body), config, initial_phase=phases)
     sim = Simulator(
