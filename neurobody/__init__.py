@@ -7,6 +7,7 @@ from .fused import FusionError
 from .integrators import INTEGRATORS, euler_step, get_integrator, rk4_step
 from .recording import EventLog, Run, RunFolderError
 from .simulator import SimulationError, Simulator
+from .stepping import Mode
 from .versioning import RunMismatchError
 
 #: the package version (pyproject.toml reads it; saved in every run's meta)
@@ -31,6 +32,7 @@ __all__ = [
     "get_integrator",
     "rk4_step",
     "Simulator",
+    "Mode",
     "SimulationError",
     "FusionError",
     "Run",

@@ -22,8 +22,7 @@ its speed, so it scores E = 1 (about 0.11 m/s at tau = 0.2).
     python recipes/quadruped_explore.py --analyse runs/quad_full   # its statistics again (statistics.json)
     python recipes/quadruped_explore.py --resume runs/quad_full    # a killed study goes on where it stopped
 
-Outputs: see :mod:`neurobody.experiments.robots` (time courses, Figures 11, 12, 15 and 16, an MP4, summary.json
-with the statistics over seeds; docs/robots_at_scale.md).
+See ``--help`` for the options and outputs (:mod:`neurobody.experiments.robots`).
 """
 
 from __future__ import annotations

@@ -1,21 +1,14 @@
 """An evolutionary baseline on the three-fin swimmer: CMA-ES tunes the CPGs'
 phase offsets with the sensory loop cut (``--mode open_loop``: the phases of arms 2 and 3 against
 arm 1, each arm's extensor in antiphase) or the initial phases and each arm's Ia and II reflex
-weights with the full architecture running (``--mode closed_loop``: 2 + 6 numbers), mu held at 0
-and no learning, each candidate one batch element for an episode; its best-so-far E is compared
-at equal simulated time with the exploration's (basic and learning systems), with the same speed
-scale (E = 1: the hand-set stroke).
-
-The exploration is loaded from a swimmer exploration's output folder (``--exploration``,
-``recipes/swimmer_explore.py``'s) or run first into OUT/exploration (``--exploration-seeds``
-systems for ``--exploration-duration`` s, default the CMA-ES budget).
+weights with the full architecture running (``--mode closed_loop``: 2 + 6 numbers).
 
     python recipes/swimmer_evolve.py --out runs/swim_evolve --budget 1000       # both searches
     python recipes/swimmer_evolve.py --out runs/swim_evolve2 --exploration runs/swim_full
     python recipes/swimmer_evolve.py --resume runs/swim_evolve   # a killed study goes on where it stopped
 
-Outputs: evolution.png (best-so-far E against simulated time; the gaits found), summary.json
-(:class:`neurobody.experiments.evolution.EvolutionStudy`), and OUT/exploration when run here.
+See ``--help`` for how the comparison is made and what it writes
+(:mod:`neurobody.experiments.evolution`).
 """
 
 from __future__ import annotations

@@ -21,8 +21,7 @@ scores E = 1 (about 0.037 m/s at tau = 0.2).
     python recipes/swimmer_explore.py --analyse runs/swim_full   # its statistics again (statistics.json)
     python recipes/swimmer_explore.py --resume runs/swim_full    # a killed study goes on where it stopped
 
-Outputs: see :mod:`neurobody.experiments.robots` (time courses, Figures 11, 12, 13 and 15, an MP4, summary.json
-with the statistics over seeds; docs/robots_at_scale.md).
+See ``--help`` for the options and outputs (:mod:`neurobody.experiments.robots`).
 """
 
 from __future__ import annotations

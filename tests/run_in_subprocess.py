@@ -22,10 +22,9 @@ from pathlib import Path
 
 import torch
 
-from neurobody import Circuit
+from neurobody import Circuit, Simulator
 from neurobody import recording as rec
 from neurobody.recording import Recorder, Run
-from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter, Oscillator
 
 #: the crash test's run: steps, sampled every EVERY, in chunks of CHUNK, a checkpoint after each chunk

@@ -210,9 +210,10 @@ def checked_settings(p: argparse.ArgumentParser, args: argparse.Namespace, cls: 
         p.error(str(err))
 
 
-def recipe_parser(doc: str, out: str | Path | None = None) -> argparse.ArgumentParser:
-    """A recipe's parser, its docstring as description; with ``out``, ``--out`` (default ``out``)."""
-    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+def recipe_parser(doc: str, out: str | Path | None = None, epilog: str | None = None) -> argparse.ArgumentParser:
+    """A recipe's parser, its docstring as description and ``epilog`` (what the recipes of one
+    study share) after the options; with ``out``, ``--out`` (default ``out``)."""
+    p = argparse.ArgumentParser(description=doc, epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
     if out is not None:
         p.add_argument("--out", type=Path, default=Path(out), help="output folder (new)")
     return p

@@ -500,10 +500,22 @@ def plot_evolution_figure(result: EvolutionStudy, path: str | Path) -> None:
 
 
 # -- the command line ------------------------------------------------------------------------------
+#: what every evolve recipe's help ends with
+EVOLVE_EPILOG = """\
+CMA-ES runs with mu held at 0 and no learning, each candidate one batch element for an episode;
+its best-so-far E is compared at equal simulated time with the exploration's (basic and learning
+systems), with the same speed scale (E = 1: the robot's hand-set gait). The exploration is loaded
+from a robot exploration's output folder (--exploration) or run first into OUT/exploration
+(--exploration-seeds systems for --exploration-duration s, default the CMA-ES budget).
+
+Outputs: evolution.png (best-so-far E against simulated time; the gaits found), summary.json
+(neurobody.experiments.evolution.EvolutionStudy), and OUT/exploration when run here."""
+
+
 def _parse(
     robot: Robot, argv: Sequence[str] | None, doc: str
 ) -> tuple[argparse.Namespace, bool, EvolutionSettings, str | RobotSettings]:
-    p = recipe_parser(doc, f"runs/{robot.name}_evolve")
+    p = recipe_parser(doc, f"runs/{robot.name}_evolve", EVOLVE_EPILOG)
     options = {"mode": {"choices": MODES}, "stepping": {"choices": list(STEPPING)}}
     options["budget"] = {"help": "simulated seconds per CMA-ES run, every episode counted (default: the exploration's)"}
     add_settings_arguments(p, EvolutionSettings, defaults={"budget": None}, options=options)

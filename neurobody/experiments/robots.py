@@ -261,10 +261,16 @@ def analyse_run(robot: Robot, folder: Path) -> dict:
 
 
 # -- the command line ---------------------------------------------------------------------------
+#: what every robot exploration recipe's help ends with
+EXPLORE_EPILOG = """\
+Outputs: time courses, Figures 11, 12, 13 (or 16) and 15, an MP4, summary.json with the
+statistics over seeds and statistics.md (neurobody.experiments.robots; docs/robots_at_scale.md)."""
+
+
 def robot_parser(robot: Robot, doc: str) -> argparse.ArgumentParser:
     """The robot recipes' command line (:class:`RobotSettings`' fields as options, the CPG time
     constant the robot's by default), for a recipe to extend."""
-    p = recipe_parser(doc, f"runs/{robot.name}_explore")
+    p = recipe_parser(doc, f"runs/{robot.name}_explore", EXPLORE_EPILOG)
     options = {"video_size": VIDEO_SIZE, "stroke_filter": {"metavar": "PERIODS"}, "preset": {"choices": tuple(PRESETS)}}
     options["stepping"] = {"choices": list(STEPPING)}
     add_settings_arguments(p, RobotSettings, defaults={"tau": robot.tau}, options=options)

@@ -8,7 +8,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from neurobody import Block, Circuit, Port, rk4_step
+from neurobody import Block, Circuit, Port, Simulator, rk4_step
 from neurobody.analysis import (
     REGIONS,
     Landscape,
@@ -40,7 +40,6 @@ from neurobody.blocks import wrap_angle
 from neurobody.blocks.motor import homosynaptic_weights
 from neurobody.blocks.performance import PAPER_CENTERS
 from neurobody.recording import EventLog, Run
-from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter
 
 DT = 0.5

@@ -11,13 +11,12 @@ import pytest
 import torch
 
 from bodies.massspring import MassSpring
-from neurobody import Circuit
+from neurobody import Circuit, Simulator
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.architectures.paper import AUTHORS_EPS_STABLE, AUTHORS_READINGS, PRESETS
 from neurobody.blocks import PERIOD, AlphaMotorNeuron, BifurcationController, PhaseMonitor, ReflexPlasticity
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused import compiler
-from neurobody.simulator import Simulator
 
 F64 = torch.float64
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks import bench_peers as bp
+from benchmarks import numba_paper as ref
 
 STEPS = 20
 
@@ -29,7 +30,7 @@ def fused():
     run = Simulator(circuit, bp.DT, every=STEPS, chunk=STEPS, stepping="fused", progress=False).run(
         state, STEPS * bp.DT
     )
-    return bp.flat(state), bp.flat(run.state)
+    return ref.from_framework(state, bp.N), ref.from_framework(run.state, bp.N)
 
 
 @pytest.mark.parametrize("solver", [pytest.param(s, marks=_installed(s)) for s in ("jax", "diffrax")])

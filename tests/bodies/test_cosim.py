@@ -14,12 +14,12 @@ import torch
 
 from bodies.mujoco import BodyUnstableError, MujocoBody
 from bodies.swimmer import swimmer_body
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.blocks.constants import PERIOD
 from neurobody.body import ExternalBody, HeldBody
 from neurobody.experiments.robots import RobotExploration
 from neurobody.recording import Run
-from neurobody.simulator import Simulator
 from tests.helpers import RECIPES
 
 TAU = 0.2

@@ -11,10 +11,10 @@ from tensordict import TensorDict
 from torchrl.envs import DMControlEnv, SerialEnv
 
 from bodies.torchrl_body import JointSignals, MuscleMap, TorchRLBody, dm_control_map
+from neurobody import Simulator
 from neurobody.architectures import paper_circuit
 from neurobody.body import HeldBody
 from neurobody.experiments.robot_engine import robot_config
-from neurobody.simulator import Simulator
 from tests.helpers import RECIPES
 
 KEYS = ["performance.E", "controller.mu", "cpg.x", "body.length", "body.ib", "body.com_vel", "body.com_pos"]

@@ -6,10 +6,10 @@ import math
 import pytest
 import torch
 
+from neurobody import Simulator
 from neurobody.block import Block, Port, register_parameters
 from neurobody.calibration import CalibrationResult, FreeParameter, calibrate, sensitivity
 from neurobody.circuit import Circuit
-from neurobody.simulator import Simulator
 
 
 class Relax(Block):

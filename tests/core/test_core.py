@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from neurobody import Circuit, WiringError, euler_step, rk4_step
+from neurobody import Circuit, SimulationError, Simulator, WiringError, euler_step, rk4_step
 from neurobody.recording import Run
-from neurobody.simulator import SimulationError, Simulator
 from tests.helpers import CrossingCounter, Exploder, Gain, Oscillator
 
 

@@ -17,12 +17,11 @@ import torch
 from tensordict import TensorDict
 
 from bodies.massspring import MassSpring
-from neurobody import Block, Circuit, Port, WiringError
+from neurobody import Block, Circuit, Port, Simulator, WiringError
 from neurobody import recording as recording_module
 from neurobody.blocks import CPG, SAM, LandscapePerformance, LowPass
 from neurobody.body import HeldBody
 from neurobody.recording import Run, RunFolderError, read_meta, write_meta
-from neurobody.simulator import Simulator
 from neurobody.versioning import RunMismatchError
 from tests import run_in_subprocess as child
 from tests.helpers import ROOT, CrossingCounter, Gain, Oscillator

@@ -10,11 +10,10 @@ import pytest
 import torch
 from torch import nn
 
-from neurobody import Block, Circuit, Port
+from neurobody import Block, Circuit, Port, Simulator
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.body import HeldBody
 from neurobody.experiments.massspring import massspring_circuit
-from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter, arm
 
 

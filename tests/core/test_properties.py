@@ -18,7 +18,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from neurobody import Circuit, WiringError
+from neurobody import Circuit, Simulator, WiringError
 from neurobody.blocks import (
     CPG,
     SAM,
@@ -29,7 +29,6 @@ from neurobody.blocks import (
     PhaseMonitor,
     ReflexPlasticity,
 )
-from neurobody.simulator import Simulator
 
 BOUNDED = settings(
     max_examples=15, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]

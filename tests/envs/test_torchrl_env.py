@@ -9,13 +9,13 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.bifurcation import z_of_mu
 from neurobody.blocks.held import HeldInput
 from neurobody.circuit import WiringError
 from neurobody.envs import CircuitEnv
 from neurobody.experiments.massspring import massspring_circuit
-from neurobody.simulator import Simulator
 
 PHASES = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.0, 2.0], [0.0, 1.0, 1.0]], dtype=torch.float64)
 DT = 0.05

@@ -16,6 +16,7 @@ import torch
 from bodies.mujoco import MuscleDamage, MuscleMapError
 from bodies.quadruped import quadruped_body
 from bodies.swimmer import swimmer_body
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.blocks.constants import PERIOD
 from neurobody.body import HeldBody
@@ -28,7 +29,6 @@ from neurobody.experiments.damage import (
     recovery_statistics,
     recovery_time,
 )
-from neurobody.simulator import Simulator
 from tests.helpers import RECIPES
 
 LEG = ("hip_h_front_left", "hip_v_front_left")

@@ -11,10 +11,9 @@ import pytest
 import torch
 
 from bodies.massspring import MassSpring
-from neurobody import Circuit
+from neurobody import Circuit, Simulator
 from neurobody.body import HeldBody
 from neurobody.fused import FusionError
-from neurobody.simulator import Simulator
 from tests.helpers import Matsuoka, arm, assert_runs_close
 
 RECORD = ["matsuoka.y", "body.pos"]

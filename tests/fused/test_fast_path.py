@@ -9,12 +9,11 @@ import pytest
 import torch
 
 from bodies.massspring import MassSpring
-from neurobody import Block, Circuit, Event, Port
+from neurobody import Block, Circuit, Event, Port, Simulator
 from neurobody.architectures import PaperConfig, paper_circuit, paper_wires
 from neurobody.block import register_parameters
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused import compiler
-from neurobody.simulator import Simulator
 from tests.helpers import ROOT, Oscillator, assert_runs_close, python_blocks
 
 pytestmark = [

@@ -13,11 +13,11 @@ import pytest
 import torch
 
 from bodies.mujoco import BodyUnstableError, MujocoBody, MuscleDamage
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.blocks.constants import PERIOD
 from neurobody.body import ExternalBody, HeldBody
 from neurobody.recording import Run
-from neurobody.simulator import Simulator
 from tests.helpers import ARM, arm
 
 TAU = 0.2

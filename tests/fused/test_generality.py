@@ -13,11 +13,10 @@ import torch
 from torch import nn
 
 from bodies.massspring import MassSpring
-from neurobody import Block, Circuit, Port
+from neurobody import Block, Circuit, Port, Simulator
 from neurobody.block import register_parameters
 from neurobody.body import HeldBody
 from neurobody.fused import FusedStepper, FusionError, compiler
-from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter, Matsuoka, arm, assert_runs_close
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler")
