@@ -66,43 +66,11 @@ PEERS = ("numba", "jax", "diffrax", "brian2", "brian2-ieee")
 #: the Python package each peer needs
 REQUIRES = {"numba": "numba", "jax": "jax", "diffrax": "diffrax", "brian2": "brian2", "brian2-ieee": "brian2"}
 
-#: the framework's state key -> the numba layout's name (as tests/architectures/test_paper_circuit.py maps them)
-FLAT_NAMES = {
-    ("body", "pos"): "pos",
-    ("body", "vel"): "vel",
-    ("cpg", "x"): "x",
-    ("cpg", "y"): "y",
-    ("sam", "A"): "A",
-    ("sam", "B"): "B",
-    ("sam", "s_mean"): "s_mean",
-    ("sam", "I_mean"): "I_mean",
-    ("sam", "I_msq"): "I_sq",
-    ("controller", "mu"): "mu",
-    ("controller", "E_d"): "E_d",
-    ("performance", "E"): "E",
-    ("plasticity", "eta"): "eta",
-    ("plasticity", "w"): "W",
-    ("plasticity", "target_mean"): "alpha_mean",
-    ("plasticity", "afferent_mean"): "S_mean",
-    ("phase", "phi"): "phi",
-    ("phase", "valid"): "valid",
-}
-
 
 def phases(batch: int) -> torch.Tensor:
     """The initial CPG angle-phases ``[B, 3]``: CPG 1 at 0, the others spread over (-3, 3)."""
     out = torch.zeros(batch, N, dtype=torch.float64)
     out[:, 1:] = torch.linspace(-3, 3, 2 * batch, dtype=torch.float64).reshape(batch, 2)
-    return out
-
-
-def flat(state) -> np.ndarray:
-    """The framework's state as rows of the numba layout ``[B, D]``."""
-    batch = state.batch_size[0]
-    out = np.zeros((batch, ref.state_size(N)))
-    views = ref.unpack(out, N)
-    for key, name in FLAT_NAMES.items():
-        views[name][:] = state[key].reshape(views[name].shape).numpy()
     return out
 
 
@@ -552,7 +520,7 @@ def main(argv: list[str] | None = None) -> dict:
     for batch in (int(b) for b in args.batches.split(",")):
         steps = max(int(args.system_steps // batch), AGREE_STEPS) // AGREE_STEPS * AGREE_STEPS
         fused = Fused(batch, steps)
-        reference, state0 = flat(fused.agreed.state), flat(fused.state0)
+        reference, state0 = ref.from_framework(fused.agreed.state, N), ref.from_framework(fused.state0, N)
         peers = {"fused": fused} | {n: make_peer(n, state0, steps, args.brian2_method) for n in names}
         rates: dict[str, list[float]] = {n: [] for n in peers}
         for _ in range(args.rounds):

@@ -52,19 +52,22 @@ name                  index                           meaning
 ====================  ==============================  ===========================================
 
 :func:`layout` gives the same table as ``name -> (start, shape)``; :func:`unpack` returns named
-``[B, *shape]`` views, :func:`signals` the derived signals (lengths, afferents, alpha, I, ...).
+``[B, *shape]`` views, :func:`signals` the derived signals (lengths, afferents, alpha, I, ...);
+:func:`from_framework` packs the framework's state into this layout (:data:`FRAMEWORK_NAMES`).
 """
 
 from __future__ import annotations
 
-from .equations import rhs, run, signals
+from .equations import rhs, run, signals, work_arrays
 from .parameters import (
+    FRAMEWORK_NAMES,
     PAPER_CENTERS,
     PAPER_HEIGHTS,
     PARAM_NAMES,
     PERIOD,
     TWO_PI,
     anchors,
+    from_framework,
     layout,
     make_params,
     offsets,
@@ -74,12 +77,14 @@ from .parameters import (
 from .start import initial_state, limit_cycle_point, trajectory
 
 __all__ = [
+    "FRAMEWORK_NAMES",
     "PARAM_NAMES",
     "PAPER_CENTERS",
     "PAPER_HEIGHTS",
     "PERIOD",
     "TWO_PI",
     "anchors",
+    "from_framework",
     "initial_state",
     "layout",
     "limit_cycle_point",
@@ -91,4 +96,5 @@ __all__ = [
     "state_size",
     "trajectory",
     "unpack",
+    "work_arrays",
 ]

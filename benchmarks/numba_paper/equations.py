@@ -102,6 +102,23 @@ def _performance(y, n, centers, heights, sigma2):
 
 
 @numba.njit(cache=False, error_model="numpy")
+def work_arrays(n):
+    """The arrays :func:`rhs` writes the signals of one system with N muscles into (uninitialised):
+    ``length, ldot, ex, ey`` [N], ``S`` [2N], ``alpha, k, s, I`` [N]."""
+    return (
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        np.empty(2 * n),
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+    )
+
+
+@numba.njit(cache=False, error_model="numpy")
 def rhs(y, dy, n, prm, anc, perf, length, ldot, ex, ey, S, alpha, k, s, I):  # noqa: E741
     """d(y)/dt of the continuous part of one state row (``perf``: eq 20's P, held over the step)."""
     ox, oy, oa, ob, osm, oim, oiq, omu, oed, oe, oeta, ow, oam, osmean, _, _, _, _ = offsets(n)
@@ -183,15 +200,7 @@ def run(state, params, anchor_points, centers, heights, n_steps, dt):
     k3 = np.empty(d_c)
     k4 = np.empty(d_c)
     tmp = np.empty(state.shape[1])
-    length = np.empty(n)
-    ldot = np.empty(n)
-    ex = np.empty(n)
-    ey = np.empty(n)
-    S = np.empty(2 * n)
-    alpha = np.empty(n)
-    k = np.empty(n)
-    s = np.empty(n)
-    I = np.empty(n)  # noqa: E741
+    length, ldot, ex, ey, S, alpha, k, s, I = work_arrays(n)  # noqa: E741
     th0 = np.empty(n)
     th1 = np.empty(n)
     half = 0.5 * dt
@@ -235,15 +244,7 @@ def _signals_batch(state, params, anchor_points, centers, heights, out):
     """Per row: ``out[b] = (l, ldot, S, alpha, k, ib, s, I, z, P)`` packed (see :func:`signals`)."""
     n = anchor_points.shape[0]
     _, _, _, _, _, _, _, omu, _, _, _, _, _, _, _, _, _, _ = offsets(n)
-    length = np.empty(n)
-    ldot = np.empty(n)
-    ex = np.empty(n)
-    ey = np.empty(n)
-    S = np.empty(2 * n)
-    alpha = np.empty(n)
-    k = np.empty(n)
-    s = np.empty(n)
-    I = np.empty(n)  # noqa: E741
+    length, ldot, ex, ey, S, alpha, k, s, I = work_arrays(n)  # noqa: E741
     r = params[P_REST]
     for b in range(state.shape[0]):
         y = state[b]

@@ -199,3 +199,37 @@ def unpack(state: np.ndarray, n: int) -> dict[str, np.ndarray]:
         name: state[:, start : start + math.prod(shape)].reshape(batch, *shape)
         for name, (start, shape) in layout(n).items()
     }
+
+
+#: the framework's state key (``neurobody.experiments.massspring.massspring_circuit``'s TensorDict)
+#: -> the name of the same variable in this layout
+FRAMEWORK_NAMES = {
+    ("body", "pos"): "pos",
+    ("body", "vel"): "vel",
+    ("cpg", "x"): "x",
+    ("cpg", "y"): "y",
+    ("sam", "A"): "A",
+    ("sam", "B"): "B",
+    ("sam", "s_mean"): "s_mean",
+    ("sam", "I_mean"): "I_mean",
+    ("sam", "I_msq"): "I_sq",
+    ("controller", "mu"): "mu",
+    ("controller", "E_d"): "E_d",
+    ("performance", "E"): "E",
+    ("plasticity", "eta"): "eta",
+    ("plasticity", "w"): "W",
+    ("plasticity", "target_mean"): "alpha_mean",
+    ("plasticity", "afferent_mean"): "S_mean",
+    ("phase", "phi"): "phi",
+    ("phase", "valid"): "valid",
+}
+
+
+def from_framework(state, n: int) -> np.ndarray:
+    """The framework's state (a TensorDict ``[B]`` of the paper's circuit on the mass-spring with
+    ``n`` muscles) as rows of this layout ``[B, D]``, through :data:`FRAMEWORK_NAMES`."""
+    out = np.zeros((state.batch_size[0], state_size(n)))
+    views = unpack(out, n)
+    for key, name in FRAMEWORK_NAMES.items():
+        views[name][:] = state[key].reshape(views[name].shape).numpy()
+    return out

@@ -9,33 +9,11 @@ import numpy as np
 import pytest
 import torch
 
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
-from neurobody.simulator import Simulator
 
 GOLDEN = Path(__file__).parent / "golden" / "paper_circuit.json"
-
-#: torch state key -> the numba reference's name (benchmarks/numba_paper.py)
-NUMBA_NAMES = {
-    ("body", "pos"): "pos",
-    ("body", "vel"): "vel",
-    ("cpg", "x"): "x",
-    ("cpg", "y"): "y",
-    ("sam", "A"): "A",
-    ("sam", "B"): "B",
-    ("sam", "s_mean"): "s_mean",
-    ("sam", "I_mean"): "I_mean",
-    ("sam", "I_msq"): "I_sq",
-    ("controller", "mu"): "mu",
-    ("controller", "E_d"): "E_d",
-    ("performance", "E"): "E",
-    ("plasticity", "eta"): "eta",
-    ("plasticity", "w"): "W",
-    ("plasticity", "target_mean"): "alpha_mean",
-    ("plasticity", "afferent_mean"): "S_mean",
-    ("phase", "phi"): "phi",
-    ("phase", "valid"): "valid",
-}
 
 PHASES = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0], [0.0, 0.3, 0.2]], dtype=torch.float64)
 
@@ -65,16 +43,13 @@ def test_matches_the_independent_numba_loop():
     config = PaperConfig()
     circuit = massspring_circuit(config, initial_phase=PHASES)
     state = circuit.initial_state(len(PHASES))
-    y = np.zeros((len(PHASES), ref.state_size(3)))
-    views = ref.unpack(y, 3)
-    for key, name in NUMBA_NAMES.items():
-        views[name][:] = state[key].reshape(views[name].shape).numpy()
+    y = ref.from_framework(state, 3)
     steps = 3000
     ref.run(y, ref.make_params(), ref.anchors(3), ref.PAPER_CENTERS, ref.PAPER_HEIGHTS, steps, config.dt)
     run = Simulator(circuit, dt=config.dt, every=steps).run(state, steps * config.dt, progress=False)
     assert float(run.state["phase", "valid"].min()) == 1.0  # the phase monitor has fired
     views = ref.unpack(y, 3)
-    for key, name in NUMBA_NAMES.items():
+    for key, name in ref.FRAMEWORK_NAMES.items():
         np.testing.assert_allclose(
             run.state[key].reshape(views[name].shape).numpy(), views[name], rtol=1e-9, atol=1e-10, err_msg=str(key)
         )

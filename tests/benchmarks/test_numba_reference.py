@@ -63,7 +63,7 @@ def test_body_matches_massspring_block(setup):
     np.testing.assert_allclose(out["velocity"].numpy(), sig["velocity"], rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(out["ib"].numpy(), sig["ib"], rtol=1e-13, atol=1e-15)
     dy = np.empty(nb.offsets.py_func(3)[-2])
-    scratch = [np.empty(w) for w in (3, 3, 3, 3, 6, 3, 3, 3, 3)]
+    scratch = nb.work_arrays(3)
     for b in range(4):
         nb.rhs(state[b], dy, 3, params, anc, 0.0, *scratch)
         np.testing.assert_allclose(dy[2:4], body.derivative(views, command)["vel"][b].numpy(), rtol=1e-13, atol=1e-14)
