@@ -1,19 +1,39 @@
-"""The robots of the paper's sections 4.5-4.6 in one table, loaded by name as dm_control's suite
-loads a domain: ``load_robot("swimmer")``, ``load_robot("quadruped")``. A new robot is one
-:class:`Robot` entry of :data:`ROBOTS`; a study given a :class:`Robot` runs any other too.
+"""The robots of the paper's sections 4.5-4.6 and a zoo of dm_control suite bodies in one table,
+loaded by name as dm_control's suite loads a domain: ``load_robot("swimmer")``,
+``load_robot("quadruped")``, ``load_robot("suite_cheetah")``. A new robot is one :class:`Robot`
+entry of :data:`ROBOTS`; a study given a :class:`Robot` runs any other too.
+
+The suite bodies (:data:`SUITE_ROBOTS`, :func:`suite_robot`) are nobody's tuning for the paper's
+architecture: each is the suite's MJCF with its actuators replaced by a muscle pair on every
+non-root hinge or slide joint (:func:`bodies.suite.suite_model`), each pair as strong as the motor
+it replaces. They have no hand-set gait: their :attr:`Robot.gait_phases` is an untuned travelling
+wave along the muscle order (what :func:`~neurobody.experiments.robot_engine.calibrate` would
+measure), and the zoo (:mod:`~neurobody.experiments.zoo`) gives them no calibration at all.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from bodies.mujoco import MujocoBody
 from bodies.quadruped import LEGS, quadruped_body
+from bodies.suite import muscle_joints, suite_body
 from bodies.swimmer import swimmer_body
 
-__all__ = ["QUADRUPED", "ROBOTS", "SWIMMER", "Robot", "load_robot", "pair_phases", "trot_phases"]
+__all__ = [
+    "QUADRUPED",
+    "ROBOTS",
+    "SUITE_ROBOTS",
+    "SWIMMER",
+    "Robot",
+    "load_robot",
+    "pair_phases",
+    "suite_robot",
+    "trot_phases",
+]
 
 
 @dataclass(frozen=True)
@@ -98,13 +118,65 @@ QUADRUPED = Robot(
     snapshot_figure="fig16_best_snapshots.png",
 )
 
-#: The robots by name.
+
+def suite_robot(
+    domain: str,
+    task: str,
+    camera: str,
+    sites: Sequence[str] = (),
+    name: str | None = None,
+    body: Mapping[str, Any] | None = None,
+) -> Robot:
+    """dm_control suite's ``domain``/``task`` as a :class:`Robot` named ``name`` (default
+    ``"suite_<domain>"``): a limb per muscle pair (the pair's joint), rendered from ``camera``
+    with the trails of ``sites``, tau = 0.2 s as the paper's robots; ``body``: keywords of
+    :func:`~bodies.suite.suite_body` (a per-body setting: the physics step, a stiffness scale)."""
+    options = dict(body or {})
+    probe = suite_body(domain, task, batch=1, **options)
+    joints = muscle_joints(probe.model)
+    probe.close()
+    pairs = len(joints)
+    return Robot(
+        name=name or f"suite_{domain}",
+        make_body=lambda batch: suite_body(domain, task, batch=batch, **options),
+        limb_names=tuple(joints),
+        limb_muscles=tuple(range(0, 2 * pairs, 2)),
+        gait_phases=pair_phases([2 * math.pi * i / pairs for i in range(pairs)]),
+        gait=f"none: dm_control {domain}/{task}, an untuned travelling wave along its {pairs} pairs",
+        sites=tuple(sites),
+        second_joints=(),
+        camera=camera,
+        tau=0.2,
+        snapshot_figure="best_snapshots.png",
+    )
+
+
+#: The dm_control suite bodies of the zoo: (domain, task, camera, sites, per-body keywords of
+#: :func:`~bodies.suite.suite_body`). The fish's fins are so light that eq (15)'s muscle damping
+#: (a tenth of the stiffness scale) diverges at its 4 ms step: it runs at 1 ms. Left out: acrobot,
+#: finger and reacher have a fixed base (no locomotion: the speed performance of eqs 24-25 is
+#: zero for any periodic motion, and their single joint to the world is a root joint here).
+SUITE_ROBOTS: dict[str, tuple[str, str, str, tuple[str, ...], dict[str, Any]]] = {
+    "suite_cheetah": ("cheetah", "run", "side", (), {}),
+    "suite_walker": ("walker", "walk", "side", (), {}),
+    "suite_hopper": ("hopper", "hop", "cam0", ("touch_toe",), {}),
+    "suite_fish": ("fish", "swim", "tracking_top", ("torso",), {"timestep": 0.001}),
+    "suite_swimmer6": ("swimmer", "swimmer6", "tracking1", ("head",), {}),
+    "suite_quadruped": ("quadruped", "walk", "x", (), {}),
+}
+
+#: The paper's robots by name (the suite bodies are built when first loaded: :func:`load_robot`).
 ROBOTS: dict[str, Robot] = {r.name: r for r in (SWIMMER, QUADRUPED)}
 
 
 def load_robot(name: str) -> Robot:
-    """The robot registered as ``name`` (one of :data:`ROBOTS`)."""
+    """The robot registered as ``name``: one of :data:`ROBOTS` or of :data:`SUITE_ROBOTS` (built
+    by :func:`suite_robot` on first use, then kept in :data:`ROBOTS`)."""
+    if name not in ROBOTS and name in SUITE_ROBOTS:
+        domain, task, camera, sites, body = SUITE_ROBOTS[name]
+        ROBOTS[name] = suite_robot(domain, task, camera, sites, name=name, body=body)
     try:
         return ROBOTS[name]
     except KeyError:
-        raise ValueError(f"no robot named {name!r}; the robots are {', '.join(ROBOTS)}") from None
+        known = ", ".join(list(ROBOTS) + [n for n in SUITE_ROBOTS if n not in ROBOTS])
+        raise ValueError(f"no robot named {name!r}; the robots are {known}") from None
