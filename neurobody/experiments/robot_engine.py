@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -329,7 +329,11 @@ class Tracer(ExternalBody):
 
 
 def explore(
-    robot: Robot, settings: RobotSettings, config: PaperConfig, folder: Path | None = None
+    robot: Robot,
+    settings: RobotSettings,
+    config: PaperConfig,
+    folder: Path | None = None,
+    between: Callable[[TensorDict], TensorDict] | None = None,
 ) -> tuple[Context, TensorDict, list[Checkpoint]]:
     """Run the exploration in checkpointed segments; return the context, records and checkpoints.
 
@@ -337,7 +341,10 @@ def explore(
     the MuJoCo state of every copy), and segments found there are taken as they are: a complete
     one is loaded (the body put in its final state), an incomplete one resumed
     (:meth:`~neurobody.simulator.Simulator.resume`), so a killed study goes on where it stopped,
-    bit for bit."""
+    bit for bit.
+
+    With ``between``, the state after each segment but the last is replaced by ``between(state)``
+    before the next (e.g. the island model's migration, :mod:`neurobody.experiments.darwinian`)."""
     batch = settings.seeds
     phases = seeded_phases(settings.seed, batch, len(robot.gait_phases))
     body = robot.make_body(batch)
@@ -366,6 +373,8 @@ def explore(
             run = _segment(sim, state, n * dt, done * dt, out)
             pieces.append(run.records if not pieces else run.records[:, 1:])
             state, done = run.state, done + n
+            if between is not None and done < total:
+                state = between(state)
             checkpoints.append(Checkpoint(done, state.clone(), body.get_state()))
             bar.update(round(n * dt, 6))
     wall = time.perf_counter() - start
