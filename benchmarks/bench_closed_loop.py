@@ -134,9 +134,9 @@ def profile(loop: ClosedLoop, duration: float) -> str:
     # keyed by folder and file: bodies/mujoco/body.py and neurobody/body.py both define advance
     cumulative = {("/".join(Path(k[0]).parts[-2:]), k[2]): v[3] for k, v in stats.stats.items()}
     parts = {
-        "fused loop with the physics": cumulative.get(("neurobody/simulator.py", "_coupled_chunk"), 0.0),
+        "fused loop with the physics": cumulative.get(("neurobody/strategies.py", "coupled_chunk"), 0.0),
         "physics (MujocoBody.advance)": cumulative.get(("mujoco/body.py", "advance"), 0.0),
-        "neural (Simulator._chunk)": cumulative.get(("neurobody/simulator.py", "_chunk"), 0.0),
+        "neural (SteppingStrategy.advance_chunk)": cumulative.get(("neurobody/strategies.py", "advance_chunk"), 0.0),
     }
     total = stats.total_tt
     listed = ", ".join(f"{k} {v:.2f} s" for k, v in parts.items() if v)

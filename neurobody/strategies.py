@@ -238,6 +238,9 @@ class SteppingStrategy:
         """``advance(*args)``; where torch.compile fails in it (it compiles at the first call, and
         may fail from deep inside torch), the same call stepped eagerly, and eager from then on."""
         try:
+            if advance is self._compiled and not isinstance(advance, FusedStepper):
+                with _dynamo_limits():
+                    return advance(*args)
             return advance(*args)
         except Exception as error:
             if advance is not self._compiled or isinstance(advance, FusedStepper):
@@ -278,12 +281,6 @@ class SteppingStrategy:
         elif not self._compile or n != self.chunk:
             return self.advance
         if self._compiled is None:
-            # dynamo keeps its compiled graphs per code object, so every circuit compiled in one
-            # process (a sweep's dozen) counts against one limit, past which it silently runs eager
-            torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 256)
-            torch._dynamo.config.accumulated_recompile_limit = max(
-                torch._dynamo.config.accumulated_recompile_limit, 4096
-            )
             options = {"cpp_wrapper": True} if self._compile == "cpp_wrapper" else None
             fn = self.advance_loop if self._loop else self.advance
             self._compiled = torch.compile(fn, dynamic=False, options=options)
@@ -460,3 +457,14 @@ class SteppingStrategy:
                 t = torch.tensor(t0, dtype=torch.float64)
                 self._call(advance, yc, yd, t, torch.tensor(self.chunk) if self._loop else self.chunk)
         return {name: spec[0] for name, spec in self._event_specs.items()}
+
+
+def _dynamo_limits():
+    """torch's dynamo settings for a call of a compiled chunk, torch's own globals left as they
+    are: dynamo keeps its compiled graphs per code object, so every circuit compiled in one process
+    (a sweep's dozen) counts against one recompile limit, past which it silently runs eagerly."""
+    config = torch._dynamo.config
+    return config.patch(
+        recompile_limit=max(config.recompile_limit, 256),
+        accumulated_recompile_limit=max(config.accumulated_recompile_limit, 4096),
+    )

@@ -39,7 +39,7 @@ def no_fusion(monkeypatch):
     def refuse(self, *args, **kwargs):
         raise FusionError("the fused step does not support the operation aten.forced.default")
 
-    monkeypatch.setattr("neurobody.simulator.FusedStepper.__init__", refuse)
+    monkeypatch.setattr("neurobody.strategies.FusedStepper.__init__", refuse)
 
 
 @pytest.fixture
@@ -94,10 +94,13 @@ def test_the_co_simulation_falls_back_down_to_eager(no_fusion, no_inductor):
 
 def test_a_circuit_without_discrete_state_compiles_in_a_loop():
     """The compiled loop once refused a circuit whose discrete state is empty (returned as it
-    came, an alias that torch.while_loop rejects)."""
+    came, an alias that torch.while_loop rejects). Compiling leaves torch's dynamo settings as
+    they were (the simulator raises its recompile limits for its own calls only)."""
     circuit = _circuit()
+    limits = (torch._dynamo.config.recompile_limit, torch._dynamo.config.accumulated_recompile_limit)
     with warnings.catch_warnings():
         warnings.filterwarnings("error", message=".*stepping")
         run = _run(circuit, "compiled")
     assert run.meta["stepping"] == "compiled"
+    assert (torch._dynamo.config.recompile_limit, torch._dynamo.config.accumulated_recompile_limit) == limits
     assert_runs_close(_run(circuit, "loop"), run, atol=1e-12)
