@@ -17,7 +17,6 @@ time is not).
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import tempfile
 import time
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import torch
 
+from benchmarks.results import save_results
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.recording import Recorder
@@ -111,9 +111,7 @@ def main(argv: list[str] | None = None) -> dict:
         f" {results['ms_per_checkpoint']['no_fsync']:.1f} ms without: the sync costs {extra_ms:.1f} ms a checkpoint,"
         f" {100 * results['share_at_60_s']:.3f}% of a run checkpointed every 60 s (the default)"
     )
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
-    return results
+    return save_results(results, args.json)
 
 
 if __name__ == "__main__":

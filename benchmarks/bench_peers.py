@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import math
 import os
 import re
@@ -53,6 +52,7 @@ import numpy as np
 import torch
 
 from benchmarks import numba_paper as ref
+from benchmarks.results import save_results
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused.build import CXXFLAGS
@@ -538,10 +538,7 @@ def main(argv: list[str] | None = None) -> dict:
             results["rows"].append(row | {"compile_s": peer.compile_s, "agreement": g, "steps": steps})
     results["load_end"] = os.getloadavg()[0]
     print(f"load at the end {results['load_end']:.1f}")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
-    return results
+    return save_results(results, args.json)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ bytes the run folder holds per simulated second. Linux only (it reads ``/proc/se
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import tempfile
 import threading
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import torch
 
+from benchmarks.results import save_results
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.simulator import Simulator
@@ -149,9 +149,7 @@ def main(argv: list[str] | None = None) -> dict:
         f"run folder: {apparent / 1e6:.1f} MB ({on_disk / 1e6:.1f} MB on disk) ="
         f" {results['bytes_per_simulated_second']:.1f} bytes per simulated second"
     )
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
-    return results
+    return save_results(results, args.json)
 
 
 if __name__ == "__main__":
