@@ -2,83 +2,12 @@
 statistics, the landscape deformation by reflex learning (Figure 8), and the largest Lyapunov
 exponent."""
 
-from .landscape_learning import (
-    NEXT_PATTERN_RULES,
-    Landscape,
-    LandscapeSequences,
-    LearningStep,
-    initial_state_with_weights,
-    landscape_sequences,
-    learn_reflexes,
-    natural_pattern,
-    regenerate_landscapes,
-)
-from .lyapunov import largest_lyapunov, lyapunov_of_circuit
-from .phase_space import (
-    circular_mean,
-    cluster_points,
-    density_map,
-    last_points,
-    phase_grid,
-    phase_wander,
-    random_phases,
-    torus_distance,
-    wrap,
-)
-from .visits import (
-    PERFORMANCE_BINS,
-    REGIONS,
-    SCHEMES,
-    PerformanceHistogram,
-    RegionStats,
-    Residence,
-    Visit,
-    find_visits,
-    performance_histograms,
-    region_index,
-    region_of,
-    region_statistics,
-    residence,
-    stable_points,
-    stable_stretches,
-    visits_of_run,
-)
+from . import landscape_learning, lyapunov, phase_space, visits
 
-__all__ = [
-    "circular_mean",
-    "cluster_points",
-    "density_map",
-    "last_points",
-    "phase_grid",
-    "phase_wander",
-    "random_phases",
-    "torus_distance",
-    "wrap",
-    "NEXT_PATTERN_RULES",
-    "Landscape",
-    "LandscapeSequences",
-    "LearningStep",
-    "initial_state_with_weights",
-    "landscape_sequences",
-    "learn_reflexes",
-    "natural_pattern",
-    "regenerate_landscapes",
-    "largest_lyapunov",
-    "lyapunov_of_circuit",
-    "PERFORMANCE_BINS",
-    "REGIONS",
-    "SCHEMES",
-    "PerformanceHistogram",
-    "RegionStats",
-    "Residence",
-    "Visit",
-    "find_visits",
-    "performance_histograms",
-    "region_index",
-    "region_of",
-    "region_statistics",
-    "residence",
-    "stable_points",
-    "stable_stretches",
-    "visits_of_run",
-]
+# each submodule's public names (its __all__), listed once there
+from .landscape_learning import *  # noqa: F403
+from .lyapunov import *  # noqa: F403
+from .phase_space import *  # noqa: F403
+from .visits import *  # noqa: F403
+
+__all__ = [*phase_space.__all__, *landscape_learning.__all__, *lyapunov.__all__, *visits.__all__]

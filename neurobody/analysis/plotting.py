@@ -76,9 +76,7 @@ def plot_landscape(
     fig.colorbar(im, ax=b, label="points per bin")
     _torus_axes(b, "B: stability (density of points)")
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path, dpi=120)
 
 
 def plot_poincare_vs_parameter(
@@ -105,9 +103,7 @@ def plot_poincare_vs_parameter(
         axes[2].set_ylabel("largest Lyapunov exponent (1/s)")
     axes[-1].set_xlabel(label)
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path, dpi=120)
 
 
 #: Figure 9's colour code of performance: blue to red over 0 <= E <= 1 in steps of 0.2.
@@ -122,13 +118,18 @@ def wrap_phase(phi: np.ndarray) -> np.ndarray:
     return np.mod(phi + math.pi, 2 * math.pi) - math.pi
 
 
+def write_figure(fig, path: str | Path, dpi: int = 110) -> None:
+    """Lay ``fig`` out tightly, write it to ``path`` at ``dpi`` and close it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def save_figure(fig, path: str | Path, title: str) -> None:
     """Save ``fig`` to ``path`` with ``title`` above it (none where empty), and close it."""
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    write_figure(fig, path)
 
 
 def plot_epoch_time_course(

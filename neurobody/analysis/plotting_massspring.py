@@ -12,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 
+from .plotting import write_figure  # noqa: E402
+
 __all__ = ["plot_calibration_history", "plot_wander"]
 
 
@@ -23,9 +25,7 @@ def plot_wander(step: torch.Tensor, cells: torch.Tensor, mu: torch.Tensor, title
     fig.colorbar(sc, label="μ")
     ax.set(xlabel="phase change per revolution (rad)", ylabel="share of the torus cells visited", title=title)
     ax.title.set_fontsize(7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path, dpi=120)
 
 
 def plot_calibration_history(history: Sequence[dict], names: Sequence[str], path: Path) -> None:
@@ -35,6 +35,4 @@ def plot_calibration_history(history: Sequence[dict], names: Sequence[str], path
     ax.plot([h["mean"] for h in history], label="generation mean")
     ax.set(xlabel="generation", ylabel="objective", title=f"Calibration of {', '.join(names)}")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path, dpi=120)
