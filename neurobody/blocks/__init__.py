@@ -13,9 +13,10 @@
 * :mod:`.constants` -- the paper's constants.
 """
 
+from . import constants
 from .afferents import MuscleAfferents, golgi_tension
 from .bifurcation import BifurcationController
-from .constants import EPS_COUPLING, EPS_STABLE, P_BVP, PERIOD, X_T, Y_T, Z_CHAOTIC, Z_STABLE
+from .constants import *  # noqa: F403 (the names of constants.__all__, re-exported below)
 from .cpg import CPG, LimitCycle, limit_cycle, phase_angle, wrap_angle
 from .filters import LowPass, lowpass
 from .held import HeldInput
@@ -47,12 +48,5 @@ __all__ = [
     "PhaseMonitor",
     "LowPass",
     "lowpass",
-    "PERIOD",
-    "EPS_STABLE",
-    "EPS_COUPLING",
-    "P_BVP",
-    "X_T",
-    "Y_T",
-    "Z_STABLE",
-    "Z_CHAOTIC",
+    *constants.__all__,
 ]
