@@ -53,18 +53,10 @@ from ..analysis.plotting_damage import DamageTraces, plot_damage_limb_phases, pl
 from ..analysis.plotting_robots import kind_columns
 from ..analysis.robot_stats import Behaviour
 from ..blocks.constants import EPS_STABLE
+from . import robot_engine as engine
 from .cli import add_settings_arguments, parse_study, settings_from
 from .results import Result, unsaved
-from .robot_engine import (
-    RobotSettings,
-    close_exploration,
-    frames_to_render,
-    one_thread,
-    replay,
-    run_exploration,
-    save_video,
-    setup_exploration,
-)
+from .robot_engine import RobotSettings
 from .robot_registry import Robot
 from .robots import robot_parser, robot_settings
 from .runs import new_study
@@ -311,7 +303,7 @@ def explore_damage(robot: Robot, damage: DamageSettings, settings: RobotSettings
         raise ValueError(f"the run ({s.duration} s) must last the baseline ({damage.baseline} s) after the damage")
     started = time.perf_counter()
     # the intact body's hand-set gait sets the scale, whenever the damage comes
-    setup = setup_exploration(robot, s)
+    setup = engine.setup_exploration(robot, s)
     config, scale = setup.config, setup.speed_scale
     s = replace(s, speed_scale=scale)
     schedule = damage.schedule()
@@ -320,20 +312,20 @@ def explore_damage(robot: Robot, damage: DamageSettings, settings: RobotSettings
     half = s.seeds // 2
     period = config.period
     hold = damage.hold if damage.hold is not None else 5 * period
-    context, records, checkpoints = run_exploration(damaged, s, config, out)
+    context, records, checkpoints = engine.run_exploration(damaged, s, config, out)
     seeds = [s.seed + b for b in range(s.seeds)]
     systems, traces = analyse_recovery(records, robot, damage, period, hold, seeds)
 
     shown = _video_system(systems)
-    render = frames_to_render(s, config)
+    render = engine.frames_to_render(s, config)
     t_end = float(records["time"][0, -1])
     replays = [
-        replay(damaged, s, config, context, records, checkpoints, Behaviour(shown, at, math.nan, None), render)
+        engine.replay(damaged, s, config, context, records, checkpoints, Behaviour(shown, at, math.nan, None), render)
         for at in (damage.time, t_end)
     ]
-    close_exploration(context, out)
+    engine.close_exploration(context, out)
     frames = [f for r in replays for f in r.frames]
-    video = save_video(out / "before_after_damage.mp4", frames, config.dt * s.control_steps, s.frame_every)
+    video = engine.save_video(out / "before_after_damage.mp4", frames, config.dt * s.control_steps, s.frame_every)
     tag = f"{robot.name}: {', '.join(damage.joints)} at {damage.factor:g} strength from t = {damage.time:g} s"
     return DamageStudy(
         robot=robot.name,
@@ -392,7 +384,7 @@ def damage_main(
     except ValueError as err:
         p.error(str(err))
     new_study(out, args, resume)
-    one_thread()
+    engine.one_thread()
     result = explore_damage(robot, damage, settings, out)
     plot_damage_figures(result, out)
     result.save(out / "summary.json")
