@@ -23,8 +23,6 @@ as printed, in which the mass never moves and the CPGs stay uncoupled.
 
 from __future__ import annotations
 
-import torch
-
 from neurobody.experiments import cli
 from neurobody.experiments.landscape import (
     LandscapeSettings,
@@ -33,7 +31,6 @@ from neurobody.experiments.landscape import (
     plot_figure3,
     plot_figure4,
 )
-from neurobody.experiments.runs import new_out_folder
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -42,10 +39,7 @@ def main(argv: list[str] | None = None) -> dict:
     cli.add_preset_arguments(p)
     cli.add_settings_arguments(p, LandscapeSettings)
     cli.add_stepping_arguments(p)
-    args = cli.parse(p, argv)
-    settings = cli.checked_settings(p, args, LandscapeSettings)
-    torch.set_num_threads(args.threads)
-    new_out_folder(args.out)
+    args, settings = cli.start_study(p, argv, LandscapeSettings)
     name, config = cli.preset_config(args)
     study = landscape_study(config, args.out, settings, cli.stepping_of(args), args.dt, name)
     plot_figure4(study, args.out / "fig4_landscape.png")

@@ -14,21 +14,15 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import torch
-
 from neurobody.experiments import cli
 from neurobody.experiments.lock import LockSettings, lock_study
-from neurobody.experiments.runs import new_out_folder
 
 
 def main(argv: list[str] | None = None) -> dict:
     p = cli.recipe_parser(__doc__, "runs/massspring_lock")
     cli.add_settings_arguments(p, LockSettings)
     cli.add_stepping_arguments(p)
-    args = cli.parse(p, argv)
-    settings = cli.checked_settings(p, args, LockSettings)
-    torch.set_num_threads(args.threads)
-    new_out_folder(args.out)
+    args, settings = cli.start_study(p, argv, LockSettings)
     # held runs of a minute each: no progress bars
     found = lock_study(settings, args.out, replace(cli.stepping_of(args), progress=False).options(), print)
     print(f"wrote {args.out}/lock.json")

@@ -17,11 +17,8 @@ prints the table.
 
 from __future__ import annotations
 
-import torch
-
 from neurobody.architectures.paper import PRESETS
 from neurobody.experiments import cli
-from neurobody.experiments.runs import new_out_folder
 from neurobody.experiments.wander import WanderSettings, wander_study
 
 
@@ -32,10 +29,7 @@ def main(argv: list[str] | None = None) -> dict:
     options["settings"] = repeated | {"flag": "--set", "metavar": "FIELD=JSON"}
     cli.add_settings_arguments(p, WanderSettings, options=options)
     cli.add_stepping_arguments(p)
-    args = cli.parse(p, argv)
-    settings = cli.checked_settings(p, args, WanderSettings)
-    torch.set_num_threads(args.threads)
-    new_out_folder(args.out)
+    args, settings = cli.start_study(p, argv, WanderSettings)
     summary = wander_study(settings, args.out, cli.stepping_of(args), print)
     print(f"wrote {args.out}/wander.json, wander.png ({summary['wall_s']:.0f} s)")
     return summary

@@ -25,12 +25,14 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from ..architectures import PaperConfig
 from ..architectures.paper import PRESETS, with_settings
 from ..stepping import MODES, Mode
 from .exploration.settings import DEFAULT_PRESET
 from .parallel import BACKENDS, Workers
-from .runs import LOOP_CHUNK, UNROLLED_CHUNK, Stepping, parse_resumable
+from .runs import LOOP_CHUNK, UNROLLED_CHUNK, Stepping, new_out_folder, parse_resumable
 
 __all__ = [
     "VIDEO_SIZE",
@@ -47,6 +49,7 @@ __all__ = [
     "preset_config",
     "recipe_parser",
     "settings_from",
+    "start_study",
     "stepping_of",
     "video_size",
     "workers_of",
@@ -208,6 +211,18 @@ def checked_settings(p: argparse.ArgumentParser, args: argparse.Namespace, cls: 
         return settings_from(args, cls, **given)
     except ValueError as err:
         p.error(str(err))
+
+
+def start_study(p: argparse.ArgumentParser, argv: Sequence[str] | None, cls: type) -> tuple[argparse.Namespace, Any]:
+    """A recipe's start: ``argv`` parsed (:func:`parse`), its settings ``cls`` from the options
+    (:func:`checked_settings`), torch's threads set to ``--threads`` (:func:`add_stepping_arguments`)
+    and ``--out`` made, new (:func:`~neurobody.experiments.runs.new_out_folder`). Returns the
+    options and the settings."""
+    args = parse(p, argv)
+    settings = checked_settings(p, args, cls)
+    torch.set_num_threads(args.threads)
+    new_out_folder(args.out)
+    return args, settings
 
 
 def recipe_parser(doc: str, out: str | Path | None = None, epilog: str | None = None) -> argparse.ArgumentParser:
