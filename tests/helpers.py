@@ -2,6 +2,8 @@
 
 import ipaddress
 import re
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -10,6 +12,7 @@ from bodies.mujoco import MujocoBody
 from neurobody import Block, Event, Port
 from neurobody.block import register_parameters
 from neurobody.experiments.sweep import SweepSettings
+from neurobody.recording import Run
 
 #: the repository's root and its recipes
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,6 +89,24 @@ class Exploder(Block):
 
     def initial_state(self, batch, dtype, device):
         return {"y": torch.ones(batch, 1, dtype=dtype, device=device)}
+
+
+def damaged_copy(run: Run, folder: Path, damage: Callable[[Path], object]) -> Path:
+    """A copy of ``run``'s folder at ``folder`` with ``damage`` done to it; returns ``folder``."""
+    shutil.copytree(run.path, folder)
+    damage(folder)
+    return folder
+
+
+def assert_same_run(a: Run, b: Run) -> None:
+    """Two runs are the same bit for bit: time, steps, completeness, state, records and events."""
+    assert (a.t, a.steps, a.complete) == (b.t, b.steps, b.complete)
+    assert (a.state == b.state).all()
+    for key in a.records.keys(True, True):
+        assert torch.equal(a.records[key], b.records[key]), key
+    for name, ev in a.events.items():
+        for part in ("batch", "time", "values"):
+            assert torch.equal(getattr(ev, part), getattr(b.events[name], part)), (name, part)
 
 
 def assert_runs_close(eager, fused, atol: float = 1e-12) -> None:

@@ -25,7 +25,7 @@ import torch
 
 from neurobody.recording import Run, RunDamagedWarning, RunFolderError, read_meta
 from tests import run_in_subprocess as child
-from tests.helpers import ROOT
+from tests.helpers import ROOT, assert_same_run, damaged_copy
 
 #: the seed of the kill points (printed by a failure, so a failing draw can be replayed)
 SEED = 20151
@@ -36,12 +36,6 @@ def _start(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "tests.run_in_subprocess", *args], cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True
     )
-
-
-@pytest.fixture(scope="module")
-def whole(tmp_path_factory) -> Run:
-    """The uninterrupted run, made in this process."""
-    return child.crash_run(tmp_path_factory.mktemp("whole") / "run")
 
 
 def _assert_consistent(saved: Run) -> None:
@@ -62,22 +56,12 @@ def _assert_consistent(saved: Run) -> None:
         assert float(saved.records["count", "count"][b, -1, 0]) <= int(count[b])
 
 
-def _assert_same(a: Run, b: Run) -> None:
-    assert (a.t, a.steps, a.complete) == (b.t, b.steps, b.complete)
-    assert (a.state == b.state).all()
-    for key in a.records.keys(True, True):
-        assert torch.equal(a.records[key], b.records[key]), key
-    for name, ev in a.events.items():
-        for part in ("batch", "time", "values"):
-            assert torch.equal(getattr(ev, part), getattr(b.events[name], part)), (name, part)
-
-
 def _resume_and_compare(folder: Path, whole: Run) -> None:
     saved = Run.load(folder)
     _assert_consistent(saved)
     resumed = child.crash_simulator().resume(folder)
-    _assert_same(resumed, whole)
-    _assert_same(Run.load(folder), whole)
+    assert_same_run(resumed, whole)
+    assert_same_run(Run.load(folder), whole)
 
 
 def _writes_of_a_run(tmp_path: Path) -> int:
@@ -124,7 +108,7 @@ def test_sigkill_from_outside_at_a_given_step(tmp_path):
     sim = child.crash_simulator(checkpoint_seconds=3600.0)
     resumed = sim.resume(folder)
     again = sim.run(sim.circuit.initial_state(3), steps * child.DT, out_dir=tmp_path / "whole")
-    _assert_same(resumed, again)
+    assert_same_run(resumed, again)
 
 
 def _flip_late(path: Path, back: int) -> None:
@@ -152,9 +136,7 @@ DAMAGED_CHUNKS = {
 @pytest.mark.parametrize("case", list(DAMAGED_CHUNKS))
 def test_a_damaged_chunk_is_named_and_the_run_resumes_from_the_last_good_checkpoint(case, whole, tmp_path):
     damage, file = DAMAGED_CHUNKS[case]
-    folder = tmp_path / "run"
-    shutil.copytree(whole.path, folder)
-    damage(folder)
+    folder = damaged_copy(whole, tmp_path / "run", damage)
     named = rf"{re.escape(file)} is (corrupted|truncated): the chunk of checkpoint (\d+) \(t=[0-9.]+, step \d+\)"
     with pytest.warns(RunDamagedWarning, match=named) as caught:
         saved = Run.load(folder)
@@ -163,10 +145,10 @@ def test_a_damaged_chunk_is_named_and_the_run_resumes_from_the_last_good_checkpo
     _assert_consistent(saved)
     with pytest.warns(RunDamagedWarning, match=named):
         resumed = child.crash_simulator().resume(folder)
-    _assert_same(resumed, whole)
+    assert_same_run(resumed, whole)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RunDamagedWarning)  # rewritten whole: nothing damaged now
-        _assert_same(Run.load(folder), whole)
+        assert_same_run(Run.load(folder), whole)
 
 
 def test_a_cut_records_file_is_named(whole, tmp_path):
@@ -199,7 +181,7 @@ def test_a_robot_run_killed_at_random_resumes_bit_for_bit(robot, fused, tmp_path
         assert not saved.complete and saved.body_state is not None, k
         sim = child.robot_simulator(robot, fused)
         resumed = sim.resume(tmp_path / f"kill{k}")
-        _assert_same(resumed, whole)
+        assert_same_run(resumed, whole)
         assert torch.equal(resumed.body_state, whole.body_state), k
         np.testing.assert_array_equal(sim.body.get_state(), whole.body_state.numpy())
 

@@ -24,7 +24,7 @@ from neurobody.body import HeldBody
 from neurobody.recording import Run, RunFolderError, read_meta, write_meta
 from neurobody.versioning import RunMismatchError
 from tests import run_in_subprocess as child
-from tests.helpers import ROOT, CrossingCounter, Gain, Oscillator
+from tests.helpers import ROOT, CrossingCounter, Gain, Oscillator, assert_same_run, damaged_copy
 
 
 class Misshapen(Block):
@@ -276,22 +276,6 @@ def test_float32_state_runs_with_the_parameters_cast():
 # -- run folders ----------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def whole(tmp_path_factory) -> Run:
-    """The uninterrupted run the interrupted ones must equal once resumed."""
-    return child.crash_run(tmp_path_factory.mktemp("whole") / "run")
-
-
-def _assert_same(a: Run, b: Run) -> None:
-    assert (a.t, a.steps, a.complete) == (b.t, b.steps, b.complete)
-    assert (a.state == b.state).all()
-    for key in a.records.keys(True, True):
-        assert torch.equal(a.records[key], b.records[key]), key
-    for name, ev in a.events.items():
-        for part in ("batch", "time", "values"):
-            assert torch.equal(getattr(ev, part), getattr(b.events[name], part)), (name, part)
-
-
 def _interrupt(sim: Simulator, folder: Path, at_chunk: int = 8, state=None) -> None:
     """Run the crash circuit into ``folder`` and press Ctrl-C before chunk ``at_chunk``."""
     real, calls = sim.strategy.advance_chunk, [0]
@@ -347,7 +331,7 @@ def test_disk_full_keeps_the_last_checkpoint(whole, tmp_path, monkeypatch):
     monkeypatch.undo()
     saved = Run.load(tmp_path / "run")
     assert not saved.complete and saved.steps == int(kept.group(2)) and 0 < saved.steps < child.STEPS
-    _assert_same(child.crash_simulator().resume(tmp_path / "run"), whole)
+    assert_same_run(child.crash_simulator().resume(tmp_path / "run"), whole)
 
 
 def test_ctrl_c_keeps_everything_and_resumes(whole, tmp_path):
@@ -355,11 +339,11 @@ def test_ctrl_c_keeps_everything_and_resumes(whole, tmp_path):
     _interrupt(sim, tmp_path / "run", at_chunk=8)
     saved = Run.load(tmp_path / "run")
     assert not saved.complete and saved.steps == 7 * sim.chunk  # nothing lost: saved at the interruption
-    _assert_same(child.crash_simulator().resume(tmp_path / "run"), whole)
+    assert_same_run(child.crash_simulator().resume(tmp_path / "run"), whole)
 
 
 def test_resume_of_a_complete_run_returns_it(whole):
-    _assert_same(child.crash_simulator().resume(whole.path), whole)
+    assert_same_run(child.crash_simulator().resume(whole.path), whole)
 
 
 def test_resume_keeps_the_dtype(tmp_path):
@@ -369,7 +353,7 @@ def test_resume_keeps_the_dtype(tmp_path):
     _interrupt(child.crash_simulator(), tmp_path / "run", state=state32)
     resumed = child.crash_simulator().resume(tmp_path / "run")
     assert resumed.records["osc", "q"].dtype == torch.float32 and resumed.meta["dtype"] == "torch.float32"
-    _assert_same(resumed, reference)
+    assert_same_run(resumed, reference)
 
 
 def test_resume_of_a_cosimulated_run_is_refused_without_a_body_state(tmp_path):
@@ -444,7 +428,7 @@ def test_resume_mismatch(case, tmp_path):
 def test_resume_mismatch_allowed_goes_on(whole, tmp_path):
     _interrupt(child.crash_simulator(), tmp_path / "run")
     _edit_meta(tmp_path / "run", torch="2.0.0")
-    _assert_same(child.crash_simulator().resume(tmp_path / "run", allow_mismatch=True), whole)
+    assert_same_run(child.crash_simulator().resume(tmp_path / "run", allow_mismatch=True), whole)
 
 
 def test_format_1_run_loads_when_allowed(whole, tmp_path):
@@ -460,7 +444,7 @@ def test_format_1_run_loads_when_allowed(whole, tmp_path):
     (folder / "meta.json").write_text(json.dumps(meta))
     with pytest.raises(RunMismatchError, match=r"format: saved None, now 3; neurobody: saved None"):
         Run.load(folder)
-    _assert_same(Run.load(folder, allow_mismatch=True), whole)
+    assert_same_run(Run.load(folder, allow_mismatch=True), whole)
 
 
 def test_a_study_resumes_with_the_options_it_was_started_with(tmp_path):
@@ -539,9 +523,7 @@ DAMAGE = {
 @pytest.mark.parametrize("case", list(DAMAGE))
 def test_damaged_run_folder(case, whole, tmp_path):
     damage, message = DAMAGE[case]
-    folder = tmp_path / "run"
-    shutil.copytree(whole.path, folder)
-    damage(folder)
+    folder = damaged_copy(whole, tmp_path / "run", damage)
     with pytest.raises(RunFolderError, match=message):
         Run.load(folder)
     with pytest.raises(RunFolderError, match=message):
@@ -554,7 +536,7 @@ def test_events_past_the_last_checkpoint_are_ignored(whole, tmp_path):
     shutil.copytree(whole.path, folder)
     with open(folder / "events" / "count.up.f64", "ab") as f:
         f.write(np.ones(7, dtype=np.float64).tobytes())
-    _assert_same(Run.load(folder), whole)
+    assert_same_run(Run.load(folder), whole)
 
 
 # -- the catalogue ----------------------------------------------------------------------------------
