@@ -34,7 +34,7 @@ from ..blocks.motor import homosynaptic_weights
 from ..recording import Run
 from ..simulator import Simulator
 from .massspring import massspring_circuit
-from .results import Result, unsaved
+from .results import ConfigurationResult, Result, unsaved
 from .runs import DEFAULT_STEPPING, Stepping
 
 __all__ = [
@@ -140,13 +140,10 @@ class MuSweep(Result):
 
 
 @dataclass
-class LandscapeStudy(Result):
+class LandscapeStudy(ConfigurationResult):
     """The landscape study's result (``summary.json`` of ``recipes/massspring_landscape.py``);
     ``note`` (not saved) the configuration's departures from the printed model, for the titles."""
 
-    configuration: str
-    config: dict[str, Any]
-    departures: dict[str, dict[str, Any]]
     dt: float
     seed: int
     figure4: GridLandscape

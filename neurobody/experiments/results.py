@@ -17,7 +17,7 @@ import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
-__all__ = ["Result", "strict_json", "unsaved"]
+__all__ = ["ConfigurationResult", "Result", "strict_json", "unsaved"]
 
 R = TypeVar("R", bound="Result")
 
@@ -110,3 +110,21 @@ class Result:
     def load(cls: type[R], path: str | Path) -> R:
         """The result saved at ``path`` by :meth:`save`."""
         return cls.from_json(json.loads(Path(path).read_text()))
+
+
+@dataclasses.dataclass
+class ConfigurationResult(Result):
+    """Base of the results of a study of one configuration of the paper's circuit; its fields
+    come first in the saved file.
+
+    Attributes:
+        configuration: the configuration's name (a preset of
+            :data:`~neurobody.architectures.paper.PRESETS`, or the caller's).
+        config: its parameters (:meth:`~neurobody.architectures.PaperConfig.summary`).
+        departures: its departures from the printed model
+            (:meth:`~neurobody.architectures.PaperConfig.departures`).
+    """
+
+    configuration: str
+    config: dict[str, Any]
+    departures: dict[str, dict[str, Any]]

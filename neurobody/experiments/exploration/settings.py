@@ -11,7 +11,7 @@ from ...analysis import (
     LandscapeSequences,
     Visit,
 )
-from ..results import Result, unsaved
+from ..results import ConfigurationResult, unsaved
 
 RECORD = [
     "controller.mu",
@@ -106,7 +106,7 @@ DEFAULT_PRESET = "authors_aspiration"
 
 
 @dataclass
-class ExplorationStudy(Result):
+class ExplorationStudy(ConfigurationResult):
     """The exploration study's result (``summary.json`` of ``recipes/massspring_explore.py``):
     per system kind and seed, visit counts and durations per region, residence, max E, the
     fraction of time in A, max |w|, whether exploration stopped for good; the pooled statistics of
@@ -117,9 +117,6 @@ class ExplorationStudy(Result):
     ``pooled`` (:func:`pooled_kinds`), ``landscapes`` (Figure 8's) and ``note`` (the
     configuration's departures from the printed model, for the figure titles)."""
 
-    configuration: str
-    config: dict[str, Any]
-    departures: dict[str, dict[str, Any]]
     periods: float
     seeds: int
     seed: int
