@@ -34,6 +34,7 @@ from ..blocks import (
     PhaseMonitor,
     ReflexPlasticity,
     SpeedPerformance,
+    VisitArchive,
 )
 from ..blocks.bifurcation import ASPIRATIONS, z_of_mu
 from ..blocks.constants import BVP_DELTA, EPS_COUPLING, EPS_STABLE, PERIOD
@@ -182,6 +183,17 @@ class PaperConfig:
     #: homosynaptic weights (1/s) and the bound on each weight row's norm, while learning is on
     weight_decay: float | Tensor = 0.0
     weight_bound: float | Tensor | None = None
+    #: the Darwinian variant (beyond the paper, :mod:`neurobody.blocks.archive`): an archive of the
+    #: ``archive_size`` best stable visits (0: none, the paper's single lineage) whose
+    #: fitness-weighted combination of reflex weights (``archive_weighting`` ``"rank"`` or
+    #: ``"softmax"``, selection pressure ``archive_pressure``) the weights relax towards while the
+    #: system explores, at ``archive_pull`` per CPG period; visits shorter than
+    #: ``archive_min_visit`` periods are not archived
+    archive_size: int = 0
+    archive_weighting: str = "rank"
+    archive_pressure: float | Tensor = 1.0
+    archive_pull: float | Tensor = 1.0
+    archive_min_visit: float | Tensor = 0.0
     phase_definition: str = "angle"
     phase_offset: float | Tensor = math.pi
     performance: str = "landscape"
@@ -393,6 +405,14 @@ def paper_wires(config: PaperConfig) -> list[str]:
     if config.fixed_mu is not None:
         return wires
     wires += ["controller.z -> cpg.z", "controller.mu -> plasticity.mu", "performance.E -> controller.E"]
+    if config.archive_size:
+        wires += [
+            "controller.mu -> archive.mu",
+            "performance.E -> archive.E",
+            "plasticity.weights -> archive.weights",
+            "archive.target -> plasticity.pull_target",
+            "archive.filled -> plasticity.pull_on",
+        ]
     if config.performance == "landscape":
         wires += ["phase.phi -> performance.phi", "phase.valid -> performance.valid"]
     else:
@@ -411,8 +431,9 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
 
     Returns:
         A circuit with blocks ``body, afferents, sam, cpg, alpha, plasticity, controller, phase,
-        performance``. With ``config.hold_pattern`` the CPGs' sensory input is disconnected
-        (section 4.4), so the phase pattern is held while the reflexes learn.
+        performance`` (and ``archive`` with ``config.archive_size``). With ``config.hold_pattern``
+        the CPGs' sensory input is disconnected (section 4.4), so the phase pattern is held while
+        the reflexes learn.
     """
     config = config or PaperConfig()
     for name, value, options in (
@@ -439,6 +460,11 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
         raise ValueError(
             "PaperConfig.stroke_filter (periods) must be > 0 and needs performance='speed', got"
             f" {config.stroke_filter!r} with performance={config.performance!r}"
+        )
+    if config.archive_size and config.fixed_mu is not None:
+        raise ValueError(
+            "PaperConfig.archive_size archives visits of the stable regime, which a fixed mu has none of:"
+            f" set fixed_mu=None or archive_size=0, got fixed_mu={config.fixed_mu!r}"
         )
     n = body.n_muscles
     lms = config.learning_rule == "lms"
@@ -485,6 +511,7 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             max_norm=config.weight_bound,
             rule=config.learning_rule,
             bias_rate=config.bias_rate,
+            pull=config.archive_pull / config.period if config.archive_size else None,
         ),
         "phase": PhaseMonitor(n, definition=config.phase_definition, offset=config.phase_offset),
     }
@@ -504,6 +531,15 @@ def paper_circuit(body: NativeBody, config: PaperConfig | None = None, initial_p
             tau_e=_times(config.ed_tau, config.period),
         )
         blocks["performance"] = performance
+        if config.archive_size:
+            blocks["archive"] = VisitArchive(
+                n,
+                config.archive_size,
+                eps_stable=config.eps_stable,
+                weighting=config.archive_weighting,
+                pressure=config.archive_pressure,
+                min_visit=_times(config.archive_min_visit, config.period),
+            )
     else:
         mu = as_parameter(config.fixed_mu, "fixed_mu")
         constants["cpg.z"] = z_of_mu(mu, config.eps_stable, z_span=as_parameter(config.z_span, "z_span"))

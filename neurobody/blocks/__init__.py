@@ -4,6 +4,7 @@
 * :mod:`.sam` -- the sensor adaptation module, eqs (4)-(7);
 * :mod:`.bifurcation` -- performance-driven bifurcation, eqs (8)-(10);
 * :mod:`.plasticity` -- reflex weight learning, eqs (11)-(12);
+* :mod:`.archive` -- an archive of the best stable visits, the Darwinian variant (beyond the paper);
 * :mod:`.motor` -- alpha motor neurons, eq (17);
 * :mod:`.afferents` -- spindle afferents, eqs (18)-(19), and the Golgi tendon organ signal;
 * :mod:`.performance` -- the phase landscape, eqs (20)-(23), and the speed, eqs (24)-(25);
@@ -15,6 +16,7 @@
 
 from . import constants
 from .afferents import MuscleAfferents, golgi_tension
+from .archive import VisitArchive, fitness_weights, migrate
 from .bifurcation import BifurcationController
 from .constants import *  # noqa: F403 (the names of constants.__all__, re-exported below)
 from .cpg import CPG, LimitCycle, limit_cycle, phase_angle, wrap_angle
@@ -36,6 +38,9 @@ __all__ = [
     "SAM",
     "BifurcationController",
     "ReflexPlasticity",
+    "VisitArchive",
+    "fitness_weights",
+    "migrate",
     "AlphaMotorNeuron",
     "homosynaptic_weights",
     "MuscleAfferents",

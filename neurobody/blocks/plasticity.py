@@ -49,11 +49,16 @@ class ReflexPlasticity(Block):
         max_norm: the bound on each neuron's weight-row norm (> 0, float or ``[B]``; ``None``: none).
         rule: ``"eq11"`` (printed) or ``"lms"`` (eq 11', the module docstring).
         bias_rate: the bias's rate relative to the weights' (``"lms"`` only; >= 0).
+        pull: the rate (1/s, > 0; float or ``[B]``) of the pull towards ``pull_target`` while
+            exploring (module docstring; ``None``: none, and no ``pull_*`` inputs).
 
     ``tau_h``, ``tau_eta``, ``eps_stable``, ``decay`` and ``max_norm`` may be floats or ``[B]`` tensors.
 
     Ports: inputs ``target`` (n,), ``afferents`` (2n,), ``mu`` (1,); states ``w`` (n, 2n), ``eta``
     (1,), ``target_mean`` (n,), ``afferent_mean`` (2n,); output ``weights`` (n, 2n) (state only).
+
+    With ``pull``, inputs ``pull_target`` (n, 2n) and ``pull_on`` (1,) (1 where the target holds,
+    e.g. the archive's ``filled``).
 
     With ``"lms"`` the means are replaced by a state ``bias`` (n,), starting at 0, and an output
     ``bias`` (n,) (state only).
@@ -73,6 +78,7 @@ class ReflexPlasticity(Block):
         max_norm: float | Tensor | None = None,
         rule: str = "eq11",
         bias_rate: float | Tensor = 1.0,
+        pull: float | Tensor | None = None,
     ) -> None:
         super().__init__()
         check_count(n=n)
@@ -92,10 +98,16 @@ class ReflexPlasticity(Block):
         if self.bounded:
             register_parameters(self, None, max_norm=max_norm)
         register_parameters(self, n, gain=gain)
+        self.pulled = pull is not None
+        if self.pulled:
+            check_positive(pull=pull)
+            register_parameters(self, None, pull=pull)
         self.register_buffer("w0", homosynaptic_weights(n)[None], persistent=False)
         means = (Port("bias", (n,)),) if self.lms else (Port("target_mean", (n,)), Port("afferent_mean", (2 * n,)))
         self.state_ports = (Port("w", (n, 2 * n)), Port("eta", (1,))) + means
         self.input_ports = (Port("target", (n,)), Port("afferents", (2 * n,)), Port("mu", (1,)))
+        if self.pulled:
+            self.input_ports += (Port("pull_target", (n, 2 * n)), Port("pull_on", (1,)))
         outputs = (Port("weights", (n, 2 * n), feedthrough=False),)
         self.output_ports = outputs + ((Port("bias", (n,), feedthrough=False),) if self.lms else ())
 
@@ -114,6 +126,9 @@ class ReflexPlasticity(Block):
         dw = dw - self.decay.unsqueeze(-1) * learning * (w - self.w0)
         if self.bounded:
             dw = self._bound(w, dw, learning)
+        if self.pulled:
+            exploring = (self.pull * (1.0 - eta) * inputs["pull_on"]).unsqueeze(-1) * self.gain.unsqueeze(-1)
+            dw = dw - exploring * (w - inputs["pull_target"])
         out = {"w": dw, "eta": lowpass(eta, heaviside(self.eps_stable - inputs["mu"]), self.tau_eta)}
         if self.lms:
             out["bias"] = self.bias_rate * rate
