@@ -48,6 +48,7 @@ nav:
       - The robots over many seeds: robots_at_scale.md
   - Beyond the paper:
       - Re-adaptation after damage: beyond_paper_damage.md
+      - Exploration under noise: beyond_paper_noise.md
       - An evolutionary baseline: beyond_paper_evolution.md
   - Faults and bad inputs: errors.md
   - API reference:

@@ -49,21 +49,25 @@ __all__ = [
     "noise_study",
     "noisy_circuit",
     "noisy_massspring",
-    "wave_test",
+    "explore_levels",
+    "search_against_noiseless",
+    "statistics_table",
+    "plot_noise_study",
+    "wave_tests",
 ]
 
 log = logging.getLogger("neurobody.noise")
 
 
-def noisy_circuit(circuit: Circuit, dt: float, level: float | Tensor, tau: float, seed: int = 0) -> Circuit:
+def noisy_circuit(circuit: Circuit, dt: float, level: float | Tensor, tau: float, seed: int | Tensor = 0) -> Circuit:
     """``circuit`` (the paper's, around any body) with sensor noise on the afferents and motor
     noise on the command the body reads: every reader of ``afferents.afferents``, ``.ia`` and
     ``.ii`` reads :class:`~neurobody.blocks.afferents.SensorNoise`'s instead, and ``body`` reads
     :class:`~neurobody.blocks.motor.MotorNoise`'s ``alpha`` (the plasticity keeps the noiseless
     alpha, the neuron's own activity). Both are Ornstein-Uhlenbeck processes of stationary
     standard deviation ``level`` (float or ``[B]``) and correlation time ``tau`` (s). System ``b``'s
-    sensor noise draws the stream ``seed + b`` and its motor noise ``seed + 2**31 + b``, so
-    ``seed`` must be below ``2**31 - B``. ``level = 0`` gives the noiseless run
+    sensor noise draws the stream ``seed + b`` (``seed[b]`` for a ``[B]`` tensor of seeds) and its
+    motor noise that plus ``2**31``, so seeds must stay below ``2**31``. ``level = 0`` gives the noiseless run
     exactly."""
     if not tau > 0:
         raise ValueError(f"tau must be > 0 s, got {tau!r}")
@@ -85,7 +89,7 @@ def noisy_circuit(circuit: Circuit, dt: float, level: float | Tensor, tau: float
     return circuit.rewired(blocks, wires)
 
 
-def noisy_massspring(level: float | Tensor, tau: float, seed: int = 0):
+def noisy_massspring(level: float | Tensor, tau: float, seed: int | Tensor = 0):
     """A circuit builder ``build(config, initial_phase)`` (as :func:`massspring_circuit`) whose
     circuits carry :func:`noisy_circuit`'s noise."""
 
@@ -138,68 +142,81 @@ class NoiseSettings:
             raise ValueError(f"unknown preset {self.preset!r}; choose from {', '.join(PRESETS)}")
 
 
-def wave_test(
-    config: PaperConfig,
-    level: float,
-    settings: NoiseSettings,
-    stepping: Stepping,
-    waves: Tensor | None = None,
-    reference_share: float | None = None,
-) -> dict[str, Any]:
-    """Do the rotating waves hold at ``level``? Figure 4's grid at ``mu = 0`` (no learning) with
-    the noise: a run *ends on* a pattern when its last ten Poincare points spread less than
-    ``settings.wave_tolerance`` rad, and *on a wave* when that pattern lies within 0.3 rad of one
-    of ``waves`` ``[2, 2]`` (the noiseless waves; ``None``: this run's two largest attractors,
-    which is how the noiseless run finds them). The waves hold when each still has a run ending
-    on it and the share of runs ending on a wave is at least half ``reference_share`` (the
-    noiseless run's; ``None``: this run's). Returns the share of runs ending on a pattern and on
-    a wave, the runs on each wave, the attractors (centre, runs), the waves and the verdict."""
+def wave_tests(config: PaperConfig, settings: NoiseSettings, stepping: Stepping) -> list[dict[str, Any]]:
+    """Do the rotating waves hold at each level? Figure 4's grid at ``mu = 0`` (no learning) with
+    the noise, every level's grid in one batch (noise streams ``7919 + j`` for grid point ``j``),
+    with no noise besides. A run *ends on* a pattern when its last ten Poincare points spread less
+    than ``settings.wave_tolerance`` rad, and *on a wave* when that pattern lies within 0.3 rad of
+    one of the two waves (the noiseless grid's two largest attractors). The waves hold at a level
+    when each still has a run ending on it and the share of runs ending on a wave is at least
+    half the noiseless one. Returns per level the share of runs ending on a pattern and on a wave,
+    the runs on each wave, the attractors (centre, runs), the waves and the verdict."""
     s = settings
-    phases = phase_grid(s.wave_grid)
-    build = noisy_massspring(level, s.tau, seed=7919)
-    circuit = build(config.with_(fixed_mu=0.0, learning=0.0), initial_phase=phases)
+    grid = phase_grid(s.wave_grid)
+    size = len(grid)
+    levels = (0.0,) + tuple(lv for lv in s.levels if lv != 0)
+    per_system = torch.tensor(levels, dtype=torch.float64).repeat_interleave(size)
+    streams = 7919 + torch.arange(size, dtype=torch.float64).repeat(len(levels))
+    build = noisy_massspring(per_system, s.tau, seed=streams)
+    circuit = build(config.with_(fixed_mu=0.0, learning=0.0), initial_phase=grid.repeat(len(levels), 1))
     sim = Simulator(circuit, config.dt, every=10**9, **stepping.options())
     duration = s.wave_revolutions * config.period
-    run = sim.run(circuit.initial_state(len(phases)), duration, progress=False)
-    land = Landscape.from_events(run.events["phase.phase"], phases[:, 1:3], homosynaptic_weights(3), duration)
-    found = land.attractors(tolerance=s.wave_tolerance)
-    if waves is None:
-        waves = torch.tensor([c["center"] for c in found[:2]], dtype=torch.float64).reshape(-1, 2)
-    ended = land.converged(s.wave_tolerance)
-    on_wave = [ended & land.ended_near(w.tolist(), 0.3) for w in waves]
-    share = float(torch.stack(on_wave).any(0).double().mean()) if on_wave else 0.0
-    return {
-        "level": level,
-        "ended_on_a_pattern": float(ended.double().mean()),
-        "ended_on_a_wave": share,
-        "runs_per_wave": [int(w.sum()) for w in on_wave],
-        "attractors": found,
-        "waves": waves.tolist(),
-        "waves_hold": len(waves) == 2
-        and all(bool(w.any()) for w in on_wave)
-        and share >= 0.5 * (share if reference_share is None else reference_share),
-    }
+    run = sim.run(circuit.initial_state(len(per_system)), duration, progress=False)
+    found: dict[float, dict[str, Any]] = {}
+    waves, reference = torch.zeros(0, 2, dtype=torch.float64), 0.0
+    for i, level in enumerate(levels):
+        events = run.select(i * size, (i + 1) * size).events["phase.phase"]
+        land = Landscape.from_events(events, grid[:, 1:3], homosynaptic_weights(3), duration)
+        attractors = land.attractors(tolerance=s.wave_tolerance)
+        if i == 0:
+            waves = torch.tensor([c["center"] for c in attractors[:2]], dtype=torch.float64).reshape(-1, 2)
+        ended = land.converged(s.wave_tolerance)
+        on_wave = [ended & land.ended_near(w.tolist(), 0.3) for w in waves]
+        share = float(torch.stack(on_wave).any(0).double().mean()) if on_wave else 0.0
+        reference = share if i == 0 else reference
+        found[level] = {
+            "level": level,
+            "ended_on_a_pattern": float(ended.double().mean()),
+            "ended_on_a_wave": share,
+            "runs_per_wave": [int(w.sum()) for w in on_wave],
+            "attractors": attractors,
+            "waves": waves.tolist(),
+            "waves_hold": len(waves) == 2 and all(bool(w.any()) for w in on_wave) and share >= 0.5 * reference,
+        }
+    return [found[lv] for lv in s.levels]
 
 
-def explore_noisy(
-    config: PaperConfig, settings: NoiseSettings, level: float, seed_set: int, out: Path, stepping: Stepping
-) -> tuple[list[dict], dict[str, float]]:
-    """The exploration of ``settings.seeds`` basic and as many learning systems (one batch, basic
-    first; system ``i`` of both kinds from the same random phases of ``seed_set``) under noise
-    ``level`` (streams ``10**6 seed_set + b``), saved in ``out``; returns :func:`analyse`'s
-    per-system summaries (no lock check: a run that ends in the stable regime ends there) and the
-    timing."""
+def explore_levels(
+    config: PaperConfig, settings: NoiseSettings, out: Path, stepping: Stepping
+) -> tuple[dict[tuple[float, int], list[dict]], dict[str, Any]]:
+    """The exploration at every level and seed set, in one batch saved in ``out``: per level and
+    seed set ``k``, ``settings.seeds`` basic and as many learning systems (basic first; system
+    ``i`` of both kinds from the same random phases of seed ``k``), whose noise streams are
+    ``10**6 k + b`` (``b`` counted within the level and seed set's systems, the motor noise's
+    ``2**31`` further on). Returns :func:`analyse`'s per-system summaries by ``(level, k)`` (no
+    lock check: a run that ends in the stable regime ends there) and the timing."""
     s = settings
-    phases = random_phases(s.seeds, seed_set).repeat(2, 1)
-    learning = torch.tensor([0.0] * s.seeds + [1.0] * s.seeds, dtype=torch.float64)
-    build = noisy_massspring(level, s.tau, seed=10**6 * seed_set)
-    circuit = build(config.with_(learning=learning), initial_phase=phases)
+    each = 2 * s.seeds
+    cells = [(level, k) for level in s.levels for k in s.seed_sets]
+    phases = torch.cat([random_phases(s.seeds, k).repeat(2, 1) for _, k in cells])
+    learning = torch.tensor([0.0] * s.seeds + [1.0] * s.seeds, dtype=torch.float64).repeat(len(cells))
+    levels = torch.tensor([level for level, _ in cells], dtype=torch.float64).repeat_interleave(each)
+    streams = torch.cat([10**6 * k + torch.arange(each, dtype=torch.float64) for _, k in cells])
+    circuit = noisy_massspring(levels, s.tau, seed=streams)(config.with_(learning=learning), initial_phase=phases)
     sim = Simulator(circuit, config.dt, record=RECORD, every=s.every, **stepping.options())
     start = time.perf_counter()
     run = sim.run(circuit.initial_state(len(learning)), s.periods * PERIOD, out_dir=out)
     wall = time.perf_counter() - start
-    systems, _, _ = analyse(run, s.seeds, config.eps_stable)
-    timing = {"wall_s": wall, "system_steps_per_s": len(learning) * run.steps / wall, "stepping": str(sim.stepping)}
+    systems = {
+        cell: analyse(run.select(i * each, (i + 1) * each), s.seeds, config.eps_stable)[0]
+        for i, cell in enumerate(cells)
+    }
+    timing = {
+        "systems": len(learning),
+        "wall_s": wall,
+        "system_steps_per_s": len(learning) * run.steps / wall,
+        "stepping": str(sim.stepping),
+    }
     return systems, timing
 
 
@@ -240,63 +257,60 @@ def search_against_noiseless(reference: list[dict], noisy: list[dict]) -> dict[s
 @dataclass
 class NoiseStudy(Result):
     """The noise study's result (``summary.json`` of ``recipes/massspring_noise.py``): the
-    settings, per level the wave test, and per level and seed set the mechanism test and claim
-    (e) (:func:`~neurobody.experiments.exploration.exploration_claims`' ``mechanism`` and ``e``)
-    and the search against the noiseless run (:func:`search_against_noiseless`; none for the
-    first level), with timings."""
+    settings, per level the wave test, per level and seed set the mechanism test and claim (e)
+    (:func:`~neurobody.experiments.exploration.exploration_claims`' ``mechanism`` and ``e``), the
+    search against the first level (:func:`search_against_noiseless`; none for the first level)
+    and the per-system summaries, and the exploration's timing."""
 
     settings: dict[str, Any]
     config: dict[str, Any]
     waves: list[dict[str, Any]]
     cells: list[dict[str, Any]]
+    #: the exploration's size and speed (None in a study run one batch per level and seed set)
+    exploration: dict[str, Any] | None = None
     wall_s: float = 0.0
 
 
 def noise_study(settings: NoiseSettings, out: Path, stepping: Stepping = DEFAULT_STEPPING) -> NoiseStudy:
-    """The study: :func:`wave_test` at each level, then :func:`explore_noisy` at each level and
-    seed set (runs in ``out / "runs"``), judged by the mechanism test and claim (e), and each
-    level's search against the first level's of the same seed set."""
+    """The study: :func:`wave_tests`, then :func:`explore_levels` (the run in ``out / "run"``),
+    each level and seed set judged by the mechanism test and claim (e), and each level's search
+    against the first level's of the same seed set (:func:`search_against_noiseless`)."""
     s, out = settings, Path(out)
     start = time.perf_counter()
     config = PRESETS[s.preset]()
-    reference = wave_test(config, 0.0, s, stepping)
-    centres, share = torch.tensor(reference["waves"], dtype=torch.float64), reference["ended_on_a_wave"]
-    waves = [reference if level == 0 else wave_test(config, level, s, stepping, centres, share) for level in s.levels]
+    waves = wave_tests(config, s, stepping)
     for w in waves:
         log.info(
             "level %g: waves hold %s, runs ending on a wave %.2f", w["level"], w["waves_hold"], w["ended_on_a_wave"]
         )
-    cells, reference = [], {}
-    for i, level in enumerate(s.levels):
-        for seed_set in s.seed_sets:
-            systems, timing = explore_noisy(
-                config, s, level, seed_set, out / "runs" / f"level{i}_set{seed_set}", stepping
-            )
-            claims = exploration_claims(systems)
-            reference.setdefault(seed_set, systems)
-            cells.append(
-                {
-                    "level": level,
-                    "seed_set": seed_set,
-                    "mechanism": claims["mechanism"],
-                    "e": claims["e"],
-                    "search": search_against_noiseless(reference[seed_set], systems) if i else None,
-                    "systems": systems,
-                    "timing": timing,
-                }
-            )
-            log.info(
-                "level %g, seed set %d: mechanism %s, (e) %s",
-                level,
-                seed_set,
-                claims["mechanism"]["verdict"],
-                claims["e"]["verdict"],
-            )
+    systems, timing = explore_levels(config, s, out / "run", stepping)
+    cells = []
+    for (level, k), found in systems.items():
+        claims = exploration_claims(found)
+        reference = systems[s.levels[0], k]
+        cells.append(
+            {
+                "level": level,
+                "seed_set": k,
+                "mechanism": claims["mechanism"],
+                "e": claims["e"],
+                "search": search_against_noiseless(reference, found) if level != s.levels[0] else None,
+                "systems": found,
+            }
+        )
+        log.info(
+            "level %g, seed set %d: mechanism %s, (e) %s",
+            level,
+            k,
+            claims["mechanism"]["verdict"],
+            claims["e"]["verdict"],
+        )
     return NoiseStudy(
         settings=dataclasses.asdict(s),
         config=config.summary(),
         waves=waves,
         cells=cells,
+        exploration=timing,
         wall_s=time.perf_counter() - start,
     )
 
@@ -324,16 +338,18 @@ def statistics_table(study: NoiseStudy) -> str:
         )
     lines += [
         "",
-        "| level | seed set | mechanism (criteria met) | basic exploring | (e) A-visit residence, learning - basic"
-        " | (e) share of visits E >= 0.9, learning - basic | (e) best E, learning - basic | (e) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| level | seed set | mechanism (criteria met) | basic exploring | time in quadrant A, learning - basic"
+        " | (e) A-visit residence, learning - basic | (e) share of visits E >= 0.9, learning - basic"
+        " | best E in a visit, learning - basic | (e) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for c in study.cells:
         m, e = c["mechanism"], c["e"]["measures"]
         explore = m["basic_exploring"]
         lines.append(
             f"| {c['level']:g} | {c['seed_set']} | {m['verdict']} ({m['criteria_met']}/4)"
-            f" | {explore['count']}/{explore['systems']} | {_difference(e['A-visit residence'])}"
+            f" | {explore['count']}/{explore['systems']} | {_difference(e['time in quadrant A'])}"
+            f" | {_difference(e['A-visit residence'])}"
             f" | {_difference(e['share of visits reaching E >= 0.9'])} | {_difference(e['best E in a visit'])}"
             f" | {c['e']['verdict']} |"
         )
@@ -348,13 +364,14 @@ def statistics_table(study: NoiseStudy) -> str:
 
 
 def plot_noise_study(study: NoiseStudy, path: Path) -> None:
-    """:func:`~neurobody.analysis.plotting_noise.plot_noise_levels` of the best E in a visit, the
-    share of visits reaching E >= 0.9 and the A-visit residence, basic and learning."""
+    """:func:`~neurobody.analysis.plotting_noise.plot_noise_levels` of the time in quadrant A, the
+    A-visit residence, the best E in a visit and the share of visits reaching E >= 0.9, basic and
+    learning, one point per seed set (later sets lighter)."""
     levels = list(study.settings["levels"])
     sets = list(study.settings["seed_sets"])
     cell = {(c["level"], c["seed_set"]): c for c in study.cells}
     panels = {}
-    for name in ("best E in a visit", "share of visits reaching E >= 0.9", "A-visit residence"):
+    for name in ("time in quadrant A", "A-visit residence", "best E in a visit", "share of visits reaching E >= 0.9"):
         panels[name] = {
             kind: [
                 [tuple(cell[lv, k]["e"]["measures"][name][kind][q] for q in ("value", "low", "high")) for k in sets]
@@ -363,5 +380,9 @@ def plot_noise_study(study: NoiseStudy, path: Path) -> None:
             for kind in ("basic", "learning")
         }
     st = study.settings
-    title = f"{st['seeds']} + {st['seeds']} systems x {st['periods']:g} periods per seed set, noise tau {st['tau']:g} s"
+    listed = ", ".join(map(str, st["seed_sets"]))
+    title = (
+        f"{st['seeds']} + {st['seeds']} systems x {st['periods']:g} periods on each seed set ({listed}; later ones"
+        f" lighter), noise correlation time {st['tau']:g} s"
+    )
     plot_noise_levels(levels, panels, path, title)
