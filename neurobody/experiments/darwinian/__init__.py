@@ -9,7 +9,7 @@ against the paper's single lineage at equal simulated time, on the mass-spring o
 
 from .run import ARMS, Arm, DarwinianSettings, arm_config, migration_between, run_arm, run_segments
 from .statistics import METRICS, arm_metrics, best_curves, cma_metrics, compare_arms, statistics_table
-from .study import DarwinianStudy, darwinian_main, darwinian_study, plot_best_curves
+from .study import DarwinianStudy, darwinian_main, darwinian_study, plot_best_curves, pooled_table
 
 __all__ = [
     "ARMS",
@@ -26,6 +26,7 @@ __all__ = [
     "darwinian_study",
     "migration_between",
     "plot_best_curves",
+    "pooled_table",
     "run_arm",
     "run_segments",
     "statistics_table",

@@ -26,7 +26,7 @@ from .statistics import arm_metrics, best_curves, cma_metrics, compare_arms, sta
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["DarwinianStudy", "darwinian_main", "darwinian_study", "plot_best_curves"]
+__all__ = ["DarwinianStudy", "darwinian_main", "darwinian_study", "plot_best_curves", "pooled_table"]
 
 
 @dataclass
@@ -123,6 +123,27 @@ def plot_best_curves(study: DarwinianStudy, path: str | Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def pooled_table(folders: Sequence[str | Path]) -> str:
+    """The comparison of several studies' systems pooled (e.g. two seeds of one setting, so 2 x 16
+    systems per arm), as :func:`~.statistics.statistics_table` writes it.
+
+    Raises:
+        ValueError: the studies differ in body, budget or arms.
+    """
+    studies = [DarwinianStudy.load(Path(f) / "summary.json") for f in folders]
+    first = studies[0]
+    for other in studies[1:]:
+        if (other.body, other.budget_s, list(other.systems)) != (first.body, first.budget_s, list(first.systems)):
+            raise ValueError(f"the studies in {list(map(str, folders))} differ in body, budget or arms: not pooled")
+    systems = {arm: [m for st in studies for m in st.systems[arm]] for arm in first.systems}
+    seeds = ", ".join(str(st.settings["seed"]) for st in studies)
+    count = len(systems["single"])
+    scale = (
+        f"{count} systems per arm x {first.settings['periods']:g} CPG periods ({first.budget_s:.0f} s), seeds {seeds}"
+    )
+    return statistics_table(compare_arms(systems), first.body, scale)
 
 
 def darwinian_main(argv: Sequence[str] | None = None, doc: str | None = None) -> dict:
