@@ -16,6 +16,7 @@ not torque motors on its joints takes :data:`SUITE_STIFFNESS_SCALE`'s value.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -103,10 +104,15 @@ def motor_stiffness(model: mujoco.MjModel, joint: str) -> float | None:
 
 
 def suite_model(
-    domain: str, task: str, *, stiffness_scale: float | None = None, damping: float | None = None
+    domain: str,
+    task: str,
+    *,
+    stiffness_scale: float | None = None,
+    damping: float | None = None,
+    joints: Sequence[str] | None = None,
 ) -> tuple[mjcf.RootElement, MuscleMap]:
     """The suite model without its actuators, and a muscle pair on each non-root hinge/slide joint
-    (:func:`muscle_joints`).
+    (:func:`muscle_joints`; ``joints``: only those of them, in that order).
 
     ``stiffness_scale`` defaults to :data:`SUITE_STIFFNESS_SCALE`'s value for the domain, else to
     each joint's :func:`motor_stiffness` (1 without a motor); ``damping`` to a tenth of the
@@ -119,8 +125,13 @@ def suite_model(
     for actuator in root.find_all("actuator"):
         actuator.remove()
     compiled = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+    candidates = muscle_joints(compiled)
+    chosen = candidates if joints is None else list(joints)
+    unknown = [j for j in chosen if j not in candidates]
+    if unknown:
+        raise ValueError(f"{domain}: {unknown} are not non-root hinge or slide joints; those are {candidates}")
     pairs = []
-    for joint in muscle_joints(compiled):
+    for joint in chosen:
         scale = stiffness_scale if stiffness_scale is not None else SUITE_STIFFNESS_SCALE.get(domain)
         if scale is None:
             scale = motor_stiffness(original, joint) or 1.0
@@ -135,8 +146,9 @@ def suite_body(
     *,
     stiffness_scale: float | None = None,
     damping: float | None = None,
+    joints: Sequence[str] | None = None,
     **body_kwargs,
 ) -> MujocoBody:
     """:func:`suite_model` as a :class:`MujocoBody` of batch ``batch`` (``body_kwargs`` to it)."""
-    root, muscles = suite_model(domain, task, stiffness_scale=stiffness_scale, damping=damping)
+    root, muscles = suite_model(domain, task, stiffness_scale=stiffness_scale, damping=damping, joints=joints)
     return MujocoBody(root, muscles, batch_size=batch, **body_kwargs)

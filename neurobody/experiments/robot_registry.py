@@ -20,7 +20,7 @@ from typing import Any
 
 from bodies.mujoco import MujocoBody
 from bodies.quadruped import LEGS, quadruped_body
-from bodies.suite import muscle_joints, suite_body
+from bodies.suite import suite_body
 from bodies.swimmer import swimmer_body
 
 __all__ = [
@@ -133,7 +133,7 @@ def suite_robot(
     :func:`~bodies.suite.suite_body` (a per-body setting: the physics step, a stiffness scale)."""
     options = dict(body or {})
     probe = suite_body(domain, task, batch=1, **options)
-    joints = muscle_joints(probe.model)
+    joints = [p.joint for p in probe.muscle_map]
     probe.close()
     pairs = len(joints)
     return Robot(
@@ -153,7 +153,11 @@ def suite_robot(
 
 #: The dm_control suite bodies of the zoo: (domain, task, camera, sites, per-body keywords of
 #: :func:`~bodies.suite.suite_body`). The fish's fins are so light that eq (15)'s muscle damping
-#: (a tenth of the stiffness scale) diverges at its 4 ms step: it runs at 1 ms. Left out: acrobot,
+#: (a tenth of the stiffness scale) diverges at its 4 ms step: it runs at 1 ms. The quadruped's
+#: pitch, knee and ankle are tied by fixed tendons (its ``coupling_*``, ``lift_*``, ``extend_*``);
+#: a pair on each of them fights that coupling and the body gains energy (the zoo measured speeds
+#: of 4-40 m/s for its 107 kg, ``docs/zoo.md``), so ``suite_quadruped_yaw`` muscles only the hip
+#: yaws, the joints no tendon couples. Left out: acrobot,
 #: finger and reacher have a fixed base (no locomotion: the speed performance of eqs 24-25 is
 #: zero for any periodic motion, and their single joint to the world is a root joint here).
 SUITE_ROBOTS: dict[str, tuple[str, str, str, tuple[str, ...], dict[str, Any]]] = {
@@ -163,6 +167,13 @@ SUITE_ROBOTS: dict[str, tuple[str, str, str, tuple[str, ...], dict[str, Any]]] =
     "suite_fish": ("fish", "swim", "tracking_top", ("torso",), {"timestep": 0.001}),
     "suite_swimmer6": ("swimmer", "swimmer6", "tracking1", ("head",), {}),
     "suite_quadruped": ("quadruped", "walk", "x", (), {}),
+    "suite_quadruped_yaw": (
+        "quadruped",
+        "walk",
+        "x",
+        (),
+        {"joints": tuple(f"yaw_{leg}" for leg in ("front_left", "front_right", "back_right", "back_left"))},
+    ),
 }
 
 #: The paper's robots by name (the suite bodies are built when first loaded: :func:`load_robot`).

@@ -82,6 +82,7 @@ ZOO_BODIES = (
     "suite_fish",
     "suite_swimmer6",
     "suite_quadruped",
+    "suite_quadruped_yaw",
     "swimmer",
     "quadruped",
 )

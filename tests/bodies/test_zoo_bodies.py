@@ -41,7 +41,9 @@ def test_zoo_body_builds_maps_its_hinges_and_steps(name):
         assert set(robot.limb_muscles) <= set(range(0, body.n_muscles, 2))
         if name in SUITE_ROBOTS:
             assert robot.limb_muscles == tuple(range(0, body.n_muscles, 2))
-            assert joints == _hinges_below_root(body.model)
+            chosen = SUITE_ROBOTS[name][4].get("joints")
+            hinges = _hinges_below_root(body.model)
+            assert joints == (hinges if chosen is None else [j for j in hinges if j in chosen])
             assert robot.limb_names == tuple(joints)
         for j in joints:
             assert int(body.model.joint(j).type[0]) == mujoco.mjtJoint.mjJNT_HINGE
@@ -67,6 +69,11 @@ def test_pairs_are_as_strong_as_the_motors_they_replace():
     assert motor_stiffness(original, "rootx") is None  # a slide without a motor
     assert [p.joint for p in muscles] == muscle_joints(original)
     assert np.isclose(suite_model("cheetah", "run", stiffness_scale=2.0)[1].pairs[0].stiffness_scale, 2.0)
+
+
+def test_a_chosen_joint_must_be_a_muscle_joint():
+    with pytest.raises(ValueError, match="rootx"):
+        suite_model("cheetah", "run", joints=["rootx"])
 
 
 def test_unknown_robot_names_the_zoo():
