@@ -50,6 +50,7 @@ nav:
       - Re-adaptation after damage: beyond_paper_damage.md
       - Exploration under noise: beyond_paper_noise.md
       - An evolutionary baseline: beyond_paper_evolution.md
+      - A zoo of bodies, one parameter set: zoo.md
   - Faults and bad inputs: errors.md
   - API reference:
       - Core: api/core.md
