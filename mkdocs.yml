@@ -51,6 +51,7 @@ nav:
       - Exploration under noise: beyond_paper_noise.md
       - An evolutionary baseline: beyond_paper_evolution.md
       - A zoo of bodies, one parameter set: zoo.md
+      - A Darwinian variant of the learning: beyond_paper_darwinian.md
   - Faults and bad inputs: errors.md
   - API reference:
       - Core: api/core.md
