@@ -61,6 +61,7 @@ class DarwinianSettings:
         gait_radius: gaits closer than this on the torus of limb phases (rad) are one.
         every: record every this many neural steps.
         dt: the mass-spring's neural step (s; ``None``: the preset's, 0.01; a robot keeps 0.01).
+        speed_scale: on a robot, E per m/s (``None``: 1 / the hand-set gait's speed, measured first).
         preset: the neural readings (a PaperConfig preset; ``None``: authors_aspiration on the
             mass-spring, working on a robot).
         stepping: the neural steps (``fused``: one C++ loop).
@@ -84,6 +85,7 @@ class DarwinianSettings:
     gait_radius: float = 0.5
     every: int = 50
     dt: float | None = None
+    speed_scale: float | None = None
     preset: str | None = None
     stepping: str = "fused"
 
@@ -203,7 +205,7 @@ def robot_scale(settings: DarwinianSettings) -> tuple[float, float]:
     """A robot's CPG time constant and its speed scale (E = 1: the hand-set gait)."""
     robot = load_robot(settings.robot)
     tau = robot.time_constant(None)
-    scale, _ = calibrated_scale(robot, tau, RobotSettings.control_steps)
+    scale, _ = calibrated_scale(robot, tau, RobotSettings.control_steps, settings.speed_scale)
     return tau, scale
 
 
