@@ -300,6 +300,11 @@ def zoo_study(settings: ZooSettings, out: Path) -> ZooStudy:
     (``best_speed.png``, ``distance.png``)."""
     s, out = settings, Path(out)
     started = time.perf_counter()
+    # one configuration for every body: the robots' time constant (0.2 s for each of them)
+    taus = {load_robot(name).tau for name in s.bodies}
+    if len(taus) != 1:
+        raise ValueError(f"the zoo's bodies must share one CPG time constant, got {sorted(taus)}")
+    config = robot_config(taus.pop(), speed_scale=1.0).summary()
     bodies = []
     for name in s.bodies:
         saved = out / name / "body.json"
@@ -316,5 +321,4 @@ def zoo_study(settings: ZooSettings, out: Path) -> ZooStudy:
             bodies, "best_speed", out / "best_speed.png", f"best speed over {s.window_periods:g} T (m/s), {tag}"
         )
         plot_zoo_arms(bodies, "distance", out / "distance.png", f"distance (m), {tag}")
-    config = robot_config(0.2, speed_scale=1.0).summary()
     return ZooStudy(bodies, LEFT_OUT, table, config, asdict(s), time.perf_counter() - started)
