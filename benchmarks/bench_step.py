@@ -1,13 +1,18 @@
 """Step rate of the paper's circuit on the 3-muscle mass-spring against the hand-written numba loop.
 
-RK4, dt = 0.01, float64, learning on (the working configuration), for one system and for a batch
-of 256, the numba baseline (``benchmarks/numba_paper.py``) measured in the same run; prints
-steps/s and the ratio to numba (the engine's bars: one system >= 1/80 of numba, the batch
->= 0.6). Machines here are shared and noisy: compare ratios, not absolute rates.
+RK4, dt = 0.01, float64, learning on (the working configuration), for one system, a batch of 8
+and one of 256, the numba baseline (``benchmarks/numba_paper.py``) measured in the same run;
+prints steps/s and the ratio to numba (the engine's bars: one system >= 1/80 of numba, the batch
+>= 0.6; the fused step's goals on one thread: batch 8 >= 2.5, batch 256 >= 3). Beside the fused
+rate, the bound of its step on this core (``benchmarks/limit.py``: its statements per
+system-step over the core's throughput measured in the same run). ``--lanes 1,0`` also runs the
+fused step one system at a time (lanes of 1: the code before lanes) in the same run. Machines
+here are shared and noisy: compare ratios, not absolute rates.
 
-    python benchmarks/bench_step.py                      # the fused step, eager too
-    python benchmarks/bench_step.py --modes compiled  # inductor's compiled loop (C++ wrapper)
-    python benchmarks/bench_step.py --modes eager --steps 500
+    python -m benchmarks.bench_step                      # the fused step, eager too
+    python -m benchmarks.bench_step --modes fused --lanes 1,0
+    python -m benchmarks.bench_step --modes compiled  # inductor's compiled loop (C++ wrapper)
+    python -m benchmarks.bench_step --modes eager --steps 500
 """
 
 from __future__ import annotations
@@ -15,16 +20,19 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 
 import torch
 
 from benchmarks import numba_paper as ref
+from benchmarks.limit import limit_lines, throughput
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.simulator import Simulator
 
 BARS = {1: 1 / 80, 256: 0.6}
+GOALS = {8: 2.5, 256: 3.0}
 
 
 def numba_rate(batch: int, steps: int, dt: float, repeats: int = 3) -> float:
@@ -42,8 +50,9 @@ def numba_rate(batch: int, steps: int, dt: float, repeats: int = 3) -> float:
     return batch * steps / best
 
 
-def torch_rate(batch: int, steps: int, dt: float, mode: str, chunk: int, repeats: int = 3) -> tuple[float, float]:
-    """System-steps/s of the circuit, and the seconds the first (compiling) call took."""
+def torch_rate(batch: int, steps: int, dt: float, mode: str, chunk: int, repeats: int = 3) -> tuple:
+    """System-steps/s of the circuit, the seconds the first (compiling) call took, and the fused
+    stepper (``None`` in other modes)."""
     phases = torch.zeros(batch, 3, dtype=torch.float64)
     phases[:, 1:] = torch.linspace(-3, 3, 2 * batch, dtype=torch.float64).reshape(batch, 2)
     circuit = massspring_circuit(PaperConfig(dt=dt), initial_phase=phases)
@@ -59,7 +68,7 @@ def torch_rate(batch: int, steps: int, dt: float, mode: str, chunk: int, repeats
         t0 = time.perf_counter()
         state = sim.run(state, steps * dt).state
         best = min(best, time.perf_counter() - t0)
-    return batch * steps / best, first
+    return batch * steps / best, first, getattr(sim, "_compiled", None) if mode == "fused" else None
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -72,27 +81,39 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--steps", type=int, default=2000, help="steps per timed repeat (compiled modes)")
     p.add_argument("--chunk", type=int, default=4, help="steps per compiled call")
     p.add_argument("--threads", type=int, default=1, help="torch threads (numba runs on one)")
-    p.add_argument("--batches", default="1,256")
+    p.add_argument("--batches", default="1,8,256")
+    p.add_argument(
+        "--lanes", default="0", help="comma list of the fused step's lanes ($NEUROBODY_FUSED_LANES; 0: its default)"
+    )
     p.add_argument("--json", default=None, help="also write the results here")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     dt = 0.01
     results = {"dt": dt, "threads": args.threads, "chunk": args.chunk, "torch": torch.__version__, "rows": []}
+    machine = throughput() if "fused" in args.modes.split(",") else None
+    runs = [(m, lanes) for m in args.modes.split(",") for lanes in (args.lanes.split(",") if m == "fused" else [""])]
     for batch in (int(b) for b in args.batches.split(",")):
         base = numba_rate(batch, max(args.steps * 50 // batch, 200), dt)
         print(f"B = {batch:4d}  numba            {base:12,.0f} system-steps/s")
-        for mode in args.modes.split(","):
+        for mode, lanes in runs:
             steps = args.steps if mode != "eager" else max(args.steps // 20, 20)
-            rate, first = torch_rate(batch, steps, dt, mode, args.chunk)
+            os.environ["NEUROBODY_FUSED_LANES"] = lanes or "0"
+            rate, first, stepper = torch_rate(batch, steps, dt, mode, args.chunk)
             ratio = rate / base
-            bar = BARS.get(batch)
-            verdict = "" if bar is None else ("meets" if ratio >= bar else "misses") + f" the bar {bar:.4g}"
+            bars = [
+                f"{'meets' if ratio >= bar else 'misses'} the {what} {bar:.4g}"
+                for what, bar in (("bar", BARS.get(batch)), ("goal", GOALS.get(batch) if mode == "fused" else None))
+                if bar
+            ]
+            name = f"{mode}/{stepper.lanes}" if stepper is not None else mode
             print(
-                f"B = {batch:4d}  torch {mode:11s} {rate:12,.0f} system-steps/s  ratio {ratio:.4f}  "
-                f"(first call {first:.1f} s)  {verdict}"
+                f"B = {batch:4d}  torch {name:11s} {rate:12,.0f} system-steps/s  ratio {ratio:.4f}  "
+                f"(first call {first:.1f} s)  {', '.join(bars)}"
             )
+            if stepper is not None:
+                print("\n".join(limit_lines(stepper, rate, machine)))
             results["rows"].append(
-                {"batch": batch, "mode": mode, "rate": rate, "numba": base, "ratio": ratio, "first_call_s": first}
+                {"batch": batch, "mode": name, "rate": rate, "numba": base, "ratio": ratio, "first_call_s": first}
             )
     if args.json:
         with open(args.json, "w") as f:

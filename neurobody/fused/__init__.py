@@ -7,13 +7,15 @@ one system, every buffer of the circuit an input) into aten operations, and each
 trace is expanded into its elements: the per-unit sizes are tiny (3 muscles, 6 afferents), so a
 step becomes straight-line scalar code, and a sum over units an unrolled sum. That code is emitted as the body of
 
-    for each system b:  load its state into locals
+    for each lane of systems b..b+W-1:  load their state into locals
         for each step i:  the step (the integrator's stages, the discrete updates, the events)
-        store its state; evaluate the recorded ports
+        store their state; evaluate the recorded ports
 
 compiled with the system's C++ compiler and called through ``ctypes``: nothing is allocated per
-step and the state stays in local variables. The systems of a call may be split over threads
-(``threads``), each system's arithmetic unchanged. Any circuit of blocks takes this path, a user's own blocks
+step and the state stays in local variables. Each local is a lane of ``W`` systems, a vector of
+the CPU's vector instructions (:mod:`~neurobody.fused.lanes`: 4 float64 or 8 float32 with AVX2; a
+batch of one system is scalar code), with each system's arithmetic unchanged: a batch equals its
+systems run alone, to the bit. The lanes of a call may be split over threads (``threads``). Any circuit of blocks takes this path, a user's own blocks
 included, as long as its step uses the aten operations in :data:`ELEMENTWISE` and the shape
 operations below (an unsupported one raises :class:`FusionError`, naming it); nothing in it knows
 the paper's circuit. Requirements that tracing imposes: blocks never mix systems (the trace is of
@@ -38,6 +40,7 @@ default in the temporary folder), so a circuit compiles once per machine; ``$CXX
 """
 
 from .build import CXXFLAGS, build_library, compiler
+from .lanes import lanes_for
 from .lowering import RULES
 from .scalar import ELEMENTWISE, FusionError
 from .stepper import MIN_WORK_PER_THREAD, Coupling, FusedStepper
@@ -52,4 +55,5 @@ __all__ = [
     "FusionError",
     "build_library",
     "compiler",
+    "lanes_for",
 ]

@@ -1,5 +1,6 @@
-"""The scalar code of a fused step: C++ scalars (:class:`Sym`), the elementwise aten operations
-as C++ expressions, and the emitter that collects one straight-line program."""
+"""The scalar code of a fused step: C++ values (:class:`Sym`: a scalar, or a lane of systems, see
+:mod:`~neurobody.fused.lanes`), the elementwise aten operations as C++ expressions, and the
+emitter that collects one straight-line program."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ from collections.abc import Sequence
 import torch
 
 __all__ = [
+    "COMPARISONS",
     "CTYPES",
     "ELEMENTWISE",
-    "PREAMBLE",
     "Emitter",
     "FusionError",
     "Sym",
@@ -37,7 +38,8 @@ class FusionError(RuntimeError):
 
 
 class Sym:
-    """A scalar of the generated code: a C++ expression (a variable name) and its type."""
+    """A value of the generated code: a C++ expression (a variable name) and its scalar type (in a
+    program over lanes of systems, the value of each lane has that type)."""
 
     __slots__ = ("code", "dtype")
 
@@ -73,48 +75,53 @@ def code_of(x) -> str:
 
 
 def cast(x, dtype: torch.dtype) -> str:
-    return f"({CTYPES[dtype]})({code_of(x)})"
+    """``x`` converted to ``dtype``: a constant as a C++ cast, a value lane by lane (``nb_cvt``)."""
+    if isinstance(x, Sym):
+        return f"nb_cvt<{CTYPES[dtype]}>({x.code})"
+    return f"({CTYPES[dtype]})({literal(x, dtype_of(x))})"
 
 
-#: elementwise aten operations: a function of the operands' C++ code (and the output dtype)
+#: elementwise aten operations: a function of the operands' C++ code (and the output dtype). The
+#: code holds for a scalar and for a lane of systems alike (:data:`PREAMBLE`'s ``nb_`` functions
+#: are overloaded for both); operators act on GCC/Clang vector types lane by lane
 ELEMENTWISE: dict = {
-    aten.add.Tensor: lambda a, b, alpha=1: f"({a} + {b})" if alpha == 1 else f"({a} + {alpha!r} * {b})",
-    aten.sub.Tensor: lambda a, b, alpha=1: f"({a} - {b})" if alpha == 1 else f"({a} - {alpha!r} * {b})",
-    aten.rsub.Scalar: lambda a, b, alpha=1: f"({b} - {a})" if alpha == 1 else f"({b} - {alpha!r} * {a})",
+    aten.add.Tensor: lambda a, b, alpha=1: f"({a} + {b})" if alpha == 1 else f"({a} + {alpha} * {b})",
+    aten.sub.Tensor: lambda a, b, alpha=1: f"({a} - {b})" if alpha == 1 else f"({a} - {alpha} * {b})",
+    aten.rsub.Scalar: lambda a, b, alpha=1: f"({b} - {a})" if alpha == 1 else f"({b} - {alpha} * {a})",
     aten.mul.Tensor: lambda a, b: f"({a} * {b})",
     aten.div.Tensor: lambda a, b: f"({a} / {b})",
     aten.neg.default: lambda a: f"(-{a})",
-    aten.abs.default: lambda a: f"std::abs({a})",
-    aten.exp.default: lambda a: f"std::exp({a})",
-    aten.expm1.default: lambda a: f"std::expm1({a})",
-    aten.log.default: lambda a: f"std::log({a})",
-    aten.log1p.default: lambda a: f"std::log1p({a})",
-    aten.sqrt.default: lambda a: f"std::sqrt({a})",
-    aten.rsqrt.default: lambda a: f"(1 / std::sqrt({a}))",
+    aten.abs.default: lambda a: f"nb_abs({a})",
+    aten.exp.default: lambda a: f"nb_exp({a})",
+    aten.expm1.default: lambda a: f"nb_expm1({a})",
+    aten.log.default: lambda a: f"nb_log({a})",
+    aten.log1p.default: lambda a: f"nb_log1p({a})",
+    aten.sqrt.default: lambda a: f"nb_sqrt({a})",
+    aten.rsqrt.default: lambda a: f"(1 / nb_sqrt({a}))",
     aten.reciprocal.default: lambda a: f"(1 / {a})",
-    aten.sin.default: lambda a: f"std::sin({a})",
-    aten.cos.default: lambda a: f"std::cos({a})",
-    aten.tan.default: lambda a: f"std::tan({a})",
-    aten.tanh.default: lambda a: f"std::tanh({a})",
-    aten.sinh.default: lambda a: f"std::sinh({a})",
-    aten.cosh.default: lambda a: f"std::cosh({a})",
-    aten.atan.default: lambda a: f"std::atan({a})",
-    aten.atan2.default: lambda a, b: f"std::atan2({a}, {b})",
-    aten.hypot.default: lambda a, b: f"std::hypot({a}, {b})",
-    aten.asin.default: lambda a: f"std::asin({a})",
-    aten.acos.default: lambda a: f"std::acos({a})",
-    aten.erf.default: lambda a: f"std::erf({a})",
-    aten.log2.default: lambda a: f"std::log2({a})",
-    aten.log10.default: lambda a: f"std::log10({a})",
-    aten.exp2.default: lambda a: f"std::exp2({a})",
-    aten.floor.default: lambda a: f"std::floor({a})",
-    aten.ceil.default: lambda a: f"std::ceil({a})",
-    aten.trunc.default: lambda a: f"std::trunc({a})",
-    aten.round.default: lambda a: f"std::nearbyint({a})",  # half to even, as torch.round
+    aten.sin.default: lambda a: f"nb_sin({a})",
+    aten.cos.default: lambda a: f"nb_cos({a})",
+    aten.tan.default: lambda a: f"nb_tan({a})",
+    aten.tanh.default: lambda a: f"nb_tanh({a})",
+    aten.sinh.default: lambda a: f"nb_sinh({a})",
+    aten.cosh.default: lambda a: f"nb_cosh({a})",
+    aten.atan.default: lambda a: f"nb_atan({a})",
+    aten.atan2.default: lambda a, b: f"nb_atan2({a}, {b})",
+    aten.hypot.default: lambda a, b: f"nb_hypot({a}, {b})",
+    aten.asin.default: lambda a: f"nb_asin({a})",
+    aten.acos.default: lambda a: f"nb_acos({a})",
+    aten.erf.default: lambda a: f"nb_erf({a})",
+    aten.log2.default: lambda a: f"nb_log2({a})",
+    aten.log10.default: lambda a: f"nb_log10({a})",
+    aten.exp2.default: lambda a: f"nb_exp2({a})",
+    aten.floor.default: lambda a: f"nb_floor({a})",
+    aten.ceil.default: lambda a: f"nb_ceil({a})",
+    aten.trunc.default: lambda a: f"nb_trunc({a})",
+    aten.round.default: lambda a: f"nb_nearbyint({a})",  # half to even, as torch.round
     aten.relu.default: lambda a: f"nb_max({a}, 0)",
     aten.sigmoid.default: lambda a: f"nb_sigmoid({a})",
-    aten.pow.Tensor_Scalar: lambda a, b: f"({a} * {a})" if b == "2.0" or b == "INT64_C(2)" else f"std::pow({a}, {b})",
-    aten.pow.Tensor_Tensor: lambda a, b: f"std::pow({a}, {b})",
+    aten.pow.Tensor_Scalar: lambda a, b: f"nb_pow_scalar({a}, {b})",
+    aten.pow.Tensor_Tensor: lambda a, b: f"nb_pow({a}, {b})",
     aten.minimum.default: lambda a, b: f"nb_min({a}, {b})",
     aten.maximum.default: lambda a, b: f"nb_max({a}, {b})",
     aten.clamp_min.default: lambda a, b: f"nb_max({a}, {b})",
@@ -122,9 +129,9 @@ ELEMENTWISE: dict = {
     aten.sign.default: lambda a: f"nb_sign({a})",
     aten.remainder.Scalar: lambda a, b: f"nb_remainder({a}, {b})",
     aten.remainder.Tensor: lambda a, b: f"nb_remainder({a}, {b})",
-    aten.fmod.Scalar: lambda a, b: f"std::fmod({a}, {b})",
-    aten.fmod.Tensor: lambda a, b: f"std::fmod({a}, {b})",
-    aten.where.self: lambda c, a, b: f"({c} ? {a} : {b})",
+    aten.fmod.Scalar: lambda a, b: f"nb_fmod({a}, {b})",
+    aten.fmod.Tensor: lambda a, b: f"nb_fmod({a}, {b})",
+    aten.where.self: lambda c, a, b: f"nb_where({c}, {a}, {b})",
     aten.gt.Scalar: lambda a, b: f"({a} > {b})",
     aten.gt.Tensor: lambda a, b: f"({a} > {b})",
     aten.lt.Scalar: lambda a, b: f"({a} < {b})",
@@ -149,30 +156,15 @@ ELEMENTWISE: dict = {
     aten.bitwise_right_shift.Tensor_Scalar: lambda a, b: f"({a} >> {b})",
     aten.bitwise_right_shift.Tensor: lambda a, b: f"({a} >> {b})",
     aten.bitwise_not.default: lambda a: f"nb_not({a})",
-    aten.logical_and.default: lambda a, b: f"((bool)({a}) && (bool)({b}))",
-    aten.logical_or.default: lambda a, b: f"((bool)({a}) || (bool)({b}))",
-    aten.logical_not.default: lambda a: f"(!(bool)({a}))",
+    aten.logical_and.default: lambda a, b: f"nb_and({a}, {b})",
+    aten.logical_or.default: lambda a, b: f"nb_or({a}, {b})",
+    aten.logical_not.default: lambda a: f"nb_lnot({a})",
 }
 
-PREAMBLE = r"""
-#include <cmath>
-#include <cstdint>
-#include <thread>
-#include <vector>
-// NaN-propagating, as torch.minimum / maximum / clamp
-template <class T, class U> static inline auto nb_min(T a, U b) { return (a < b || a != a) ? a : (decltype(a + b))b; }
-template <class T, class U> static inline auto nb_max(T a, U b) { return (a > b || a != a) ? a : (decltype(a + b))b; }
-static inline bool nb_not(bool a) { return !a; }
-template <class T> static inline T nb_not(T a) { return ~a; }
-template <class T> static inline T nb_sigmoid(T a) { return 1 / (1 + std::exp(-a)); }
-template <class T> static inline T nb_sign(T a) { return (T)((T(0) < a) - (a < T(0))); }
-// Python's modulo, as torch.remainder: the result has the divisor's sign
-template <class T, class U> static inline auto nb_remainder(T a, U b) {
-    auto m = std::fmod(a, b);
-    if (m != 0 && ((b < 0) != (m < 0))) m += b;
-    return m;
-}
-"""
+#: comparisons: their operands are compared in their common dtype, as torch compares them
+COMPARISONS = frozenset(
+    op for op in ELEMENTWISE if op._schema.name.split("::")[-1] in ("gt", "lt", "ge", "le", "eq", "ne")
+)
 
 
 class Emitter:
@@ -189,7 +181,8 @@ class Emitter:
         """A new variable ``= code`` (or the one already holding it)."""
         if (dtype, code) not in self.known:
             name = f"{self.prefix}{len(self.lines)}"
-            statement = f"const {CTYPES[dtype]} {name} = {code};"
+            # its type is the code's: a scalar, or a lane where an operand is one
+            statement = f"const auto {name} = {code};"
             self.lines.append((name, statement, [x.code for x in reads if isinstance(x, Sym)]))
             self.known[dtype, code] = Sym(name, dtype)
         return self.known[dtype, code]
@@ -218,9 +211,33 @@ class Emitter:
             return args[1] if args[0] else args[2]
         if dtype not in CTYPES:
             raise FusionError(f"dtype {dtype} of {op} is not supported by the fused step")
-        # a floating result is computed in its dtype, as torch promotes (an integer division too)
-        promote = dtype.is_floating_point
+        common = _operand_dtype(op, args, dtype)
         code = ELEMENTWISE[op](
-            *(cast(a, dtype) if promote and dtype_of(a) != dtype else code_of(a) for a in args), **kwargs
+            *(
+                cast(a, common)
+                if common is not None and dtype_of(a) != common and not (i == 0 and op is WHERE)
+                else code_of(a)
+                for i, a in enumerate(args)
+            ),
+            **{k: (cast(v, dtype) if k == "alpha" and v != 1 else v) for k, v in kwargs.items()},
         )
-        return self.var(dtype, f"({CTYPES[dtype]})({code})", args)
+        return self.var(dtype, cast(Sym(code, dtype), dtype), args)
+
+
+WHERE = aten.where.self
+
+
+def _operand_dtype(op, args: tuple, dtype: torch.dtype) -> torch.dtype | None:
+    """The dtype the operands of ``op`` are converted to (``None``: as they are), as torch
+    promotes: a floating or integer result is computed in its dtype (an integer division too), a
+    comparison in its operands' common dtype (a float32 value against the constant 0.1 compares
+    with 0.1 rounded to float32); a where's condition stays as it is."""
+    if op in COMPARISONS:
+        values = [a.dtype for a in args if isinstance(a, Sym)]
+        common = values[0]
+        for other in values[1:]:
+            common = torch.promote_types(common, other)
+        if not common.is_floating_point and any(isinstance(a, float) for a in args):
+            common = torch.float64
+        return common
+    return None if dtype == torch.bool else dtype

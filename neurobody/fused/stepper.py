@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -17,8 +18,9 @@ from torch.fx.experimental.proxy_tensor import make_fx
 from ..body import CompiledBody
 from ..circuit import Circuit
 from .build import build_library
+from .lanes import lanes_for, preamble
 from .lowering import Lowering, constant_array
-from .scalar import CTYPES, PREAMBLE, Emitter, FusionError, Sym, code_of
+from .scalar import CTYPES, Emitter, FusionError, Sym, code_of
 
 __all__ = ["Coupling", "FusedStepper", "MIN_WORK_PER_THREAD"]
 
@@ -62,6 +64,11 @@ class FusedStepper:
         coupling: run an external body inside the loop (:class:`Coupling`); each call then takes
             its :class:`~neurobody.body.CompiledBody` and ``n`` must be a whole number of
             control steps.
+        lanes: systems computed at once, in the lanes of vector instructions
+            (:mod:`~neurobody.fused.lanes`; ``None``: ``$NEUROBODY_FUSED_LANES``, else
+            :func:`~neurobody.fused.lanes.lanes_for`); the numbers do not depend on it. A
+            co-simulation steps one system at a time: its body's physics, called per system, is
+            most of its work, and a system whose body fails stops alone.
 
     Raises:
         FusionError: the step uses an operation the fusion does not support, or no C++ compiler.
@@ -81,6 +88,7 @@ class FusedStepper:
         every: int = 1,
         threads: int | None = None,
         coupling: Coupling | None = None,
+        lanes: int | None = None,
     ) -> None:
         if int(samples) < 1 or int(every) < 1:
             raise ValueError(f"samples and every must be >= 1, got samples={samples}, every={every}")
@@ -96,6 +104,10 @@ class FusedStepper:
         if self.dtype not in (torch.float64, torch.float32):
             raise FusionError(f"the fused step supports float64 and float32 states, not {self.dtype}")
         batch = yc.shape[-1]
+        if lanes is None:
+            lanes = int(os.environ.get("NEUROBODY_FUSED_LANES", 0)) or lanes_for(self.dtype, batch)
+        #: systems per lane of the compiled step
+        self.lanes = 1 if coupling is not None else int(lanes)
         named = _named_tensors(circuit)
         grad = [name for name, b in named if b.requires_grad]
         if grad:
@@ -204,9 +216,12 @@ class FusedStepper:
             prologue.append(f"const {ctype}* P{k} = (const {ctype}*)args[{2 + k}];")
             arr = np.empty(buf.numel(), dtype=object)
             for j in range(buf.numel()):
-                # a per-system buffer is [B, ...]: system b's values start at b * (its size per system)
-                where = f"P{k}[b * {buf.numel()} + {j}]" if batched else f"P{k}[{j}]"
-                (per_system if batched else prologue).append(f"const {ctype} p{k}_{j} = {where};")
+                # a per-system buffer is [B, ...]: system b's values start at b * (its size per
+                # system), a lane's at its systems'; a shared one is a scalar of every lane
+                if batched:
+                    per_system.append(f"const auto p{k}_{j} = nb_gather(P{k} + {j}, {buf.numel()}, idx);")
+                else:
+                    prologue.append(f"const {ctype} p{k}_{j} = P{k}[{j}];")
                 arr[j] = Sym(f"p{k}_{j}", buf.dtype)
             inputs.append(arr.reshape(tuple(buf.shape)))
         first_event = 2 + len(buffers)
@@ -216,10 +231,13 @@ class FusedStepper:
         t_sym = np.array(Sym("t", torch.float64), dtype=object)
         outs = Lowering(g_step, em).run([yc_syms, yd_syms, t_sym, *inputs])
         body = em.live([x for out in outs for x in np.asarray(out, dtype=object).reshape(-1)])
+        #: the straight-line statements of one step (of a lane of systems), one a line
+        self.step_code = body
         new_c, new_d = outs[0].reshape(-1), outs[1].reshape(-1)
-        assign = [f"const {T} n_yc{k} = {code_of(v)};" for k, v in enumerate(new_c)]
-        assign += [f"const {T} n_yd{k} = {code_of(v)};" for k, v in enumerate(new_d)]
-        assign += [f"yc{k} = n_yc{k};" for k in range(dc)] + [f"yd{k} = n_yd{k};" for k in range(dd)]
+        assign = [f"const auto n_yc{k} = {code_of(v)};" for k, v in enumerate(new_c)]
+        assign += [f"const auto n_yd{k} = {code_of(v)};" for k, v in enumerate(new_d)]
+        assign += [f"yc{k} = nb_put<{T}>(n_yc{k});" for k in range(dc)]
+        assign += [f"yd{k} = nb_put<{T}>(n_yd{k});" for k in range(dd)]
         events, ev_decl, ev_store = [], [], []
         slot = 4  # pointers per kind of event: count, step, time, values
         for k in range(len(self.names)):
@@ -232,18 +250,25 @@ class FusedStepper:
                 f"{CTYPES[t_type]}* {p}_time = ({CTYPES[t_type]}*)ev[{slot * k + 2}];",
                 f"{CTYPES[v_type]}* {p}_values = ({CTYPES[v_type]}*)ev[{slot * k + 3}];",
             ]
-            vals = values.reshape(-1)
+            vals, m = values.reshape(-1), code_of(mask.reshape(-1)[0])
+            # a lane's events are its systems': kept system by system
             events += [
-                f"if ({code_of(mask.reshape(-1)[0])}) {{",
-                f"  if ({p}_n < {self.slots}) {{",
-                f"    {p}_step[{p}_n * B + b] = i;",
-                f"    {p}_time[{p}_n * B + b] = {code_of(time.reshape(-1)[0])};",
-                *(f"    {p}_values[({p}_n * B + b) * {width} + {j}] = {code_of(v)};" for j, v in enumerate(vals)),
+                f"if (nb_any({m})) {{",
+                "  for (int l = 0; l < nl; ++l) {",
+                f"    if (!nb_at({m}, l)) continue;",
+                f"    if ({p}_n[l] < {self.slots}) {{",
+                f"      {p}_step[{p}_n[l] * B + b + l] = i;",
+                f"      {p}_time[{p}_n[l] * B + b + l] = nb_at({code_of(time.reshape(-1)[0])}, l);",
+                *(
+                    f"      {p}_values[({p}_n[l] * B + b + l) * {width} + {j}] = nb_at({code_of(v)}, l);"
+                    for j, v in enumerate(vals)
+                ),
+                "    }",
+                f"    ++{p}_n[l];",
                 "  }",
-                f"  ++{p}_n;",
                 "}",
             ]
-            ev_store.append(f"{p}_count[b] = {p}_n;")
+            ev_store.append(f"{p}_count[b + l] = {p}_n[l];")
         em_read = Emitter("r")
         yc_r = np.array([Sym(f"yc{k}", self.dtype) for k in range(dc)], dtype=object).reshape(dc, 1)
         yd_r = np.array([Sym(f"yd{k}", self.dtype) for k in range(dd)], dtype=object).reshape(dd, 1)
@@ -252,8 +277,11 @@ class FusedStepper:
         # sample s of system b: [S, B, *shape] (S = 1: [B, *shape], s = 0)
         for k, out in enumerate(read_outs):
             flat = out.reshape(-1)
-            samples += [f"out[{k}][(s * B + b) * {flat.size} + {j}] = {code_of(v)};" for j, v in enumerate(flat)]
-        read = em_read.live([x for o in read_outs for x in o.reshape(-1)]) + samples
+            samples += [
+                f"  out[{k}][(s * B + b + l) * {flat.size} + {j}] = nb_at({code_of(v)}, l);" for j, v in enumerate(flat)
+            ]
+        read = em_read.live([x for o in read_outs for x in o.reshape(-1)])
+        read += ["for (int l = 0; l < nl; ++l) {", *samples, "}"]
         observe, act, body_decl, body_store = self._coupling_code(
             g_command, inputs, dc, dd, first_event, n_reads=len(read_outs)
         )
@@ -269,8 +297,9 @@ class FusedStepper:
         else:
             in_loop, at_end = [], ["{", "  const int64_t s = 0;", *("  " + x for x in read), "}"]
         n_ev = len(self.names)
+        states = [f"c{j}" for j in range(dc)] + [f"d{j}" for j in range(dd)]
         lines = [
-            PREAMBLE,
+            preamble(self.lanes),
             # args: the state (yc then yd, [D, B] each), the finite flag, the buffers, the events, the samples
             # systems b_lo..b_hi-1; each writes only its own state, events and samples
             "static void nb_range(int64_t B, int64_t b_lo, int64_t b_hi, int64_t n, int64_t skip, double t0,",
@@ -281,11 +310,15 @@ class FusedStepper:
             f"  {T}** out = ({T}**)(args + {first_event + slot * n_ev});",
             "  bool all_finite = true;",
             *("  " + x for x in prologue + ev_decl + body_decl),
-            "  for (int64_t b = b_lo; b < b_hi; ++b) {",
+            # a lane of systems b..b+nl-1; a lane past the last system repeats it (its results unused)
+            "  for (int64_t b = b_lo; b < b_hi; b += NB_W) {",
+            "    const int nl = (int)(b_hi - b < NB_W ? b_hi - b : NB_W);",
+            "    int64_t idx[NB_W];",
+            "    for (int l = 0; l < NB_W; ++l) idx[l] = b + (l < nl ? l : nl - 1);",
             *("    " + x for x in per_system),
-            *(f"    {T} yc{k} = yc[{k} * B + b];" for k in range(dc)),
-            *(f"    {T} yd{k} = yd[{k} * B + b];" for k in range(dd)),
-            *(f"    int64_t e{k}_n = 0;" for k in range(n_ev)),
+            *(f"    nb_lanes<{T}> yc{k} = nb_gather(yc + {k} * B, 1, idx);" for k in range(dc)),
+            *(f"    nb_lanes<{T}> yd{k} = nb_gather(yd + {k} * B, 1, idx);" for k in range(dd)),
+            *(f"    int64_t e{k}_n[NB_W] = {{}};" for k in range(n_ev)),
             *(["    int64_t failed_at = 0;"] if self.coupling is not None else []),
             "    for (int64_t i = 0; i < n; ++i) {",
             *("      " + x for x in observe),
@@ -294,31 +327,32 @@ class FusedStepper:
             f"      const double t = t0 + (double)(offset + i) * {dt!r};",
             *("      " + x for x in body + events + assign + in_loop + act),
             "    }",
-            *("    " + x for x in ev_store + body_store),
-            *(f"    yc[{k} * B + b] = yc{k};" for k in range(dc)),
-            *(f"    yd[{k} * B + b] = yd{k};" for k in range(dd)),
-            *(
-                f"    all_finite = all_finite && std::isfinite(y{k});"
-                for k in [f"c{j}" for j in range(dc)] + [f"d{j}" for j in range(dd)]
-            ),
+            *("    " + x for x in body_store),
+            "    for (int l = 0; l < nl; ++l) {",
+            *("      " + x for x in ev_store),
+            *(f"      y{k[0]}[{k[1:]} * B + b + l] = nb_at(y{k}, l);" for k in states),
+            *(f"      all_finite = all_finite && std::isfinite(nb_at(y{k}, l));" for k in states),
+            "    }",
             *("    " + x for x in at_end),
             "  }",
             "  *finite_out = all_finite;",
             "}",
-            # the systems split over `threads` threads (this one among them), joined before return
+            # the lanes split over `threads` threads (this one among them), joined before return
             'extern "C" void nb_chunk(int64_t B, int64_t n, int64_t skip, double t0, int64_t offset,'
             " int64_t threads, void** args) {",
-            "  const int64_t k = threads < 1 ? 1 : (threads > B ? B : threads);",
+            "  const int64_t G = (B + NB_W - 1) / NB_W;",
+            "  const int64_t k = threads < 1 ? 1 : (threads > G ? G : threads);",
+            "  auto lo = [=](int64_t j) { const int64_t b = j * G / k * NB_W; return b < B ? b : B; };",
             "  std::vector<char> ok(k, 1);",
             "  std::vector<std::thread> pool;",
             "  for (int64_t j = 1; j < k; ++j)",
             "    pool.emplace_back([=, &ok] {",
             "      bool f;",
-            "      nb_range(B, j * B / k, (j + 1) * B / k, n, skip, t0, offset, args, &f);",
+            "      nb_range(B, lo(j), lo(j + 1), n, skip, t0, offset, args, &f);",
             "      ok[j] = f;",
             "    });",
             "  bool f0;",
-            "  nb_range(B, 0, B / k, n, skip, t0, offset, args, &f0);",
+            "  nb_range(B, 0, lo(1), n, skip, t0, offset, args, &f0);",
             "  ok[0] = f0;",
             "  for (auto& th : pool) th.join();",
             "  bool all = true;",
