@@ -36,9 +36,11 @@ def _run(circuit: Circuit, batch: int, lanes: int, mp: pytest.MonkeyPatch, dtype
     return run
 
 
-def _paper(batch: int, lanes: int, mp: pytest.MonkeyPatch, learning=None):
-    config = PaperConfig(learning=LEARNING[:batch] if learning is None else learning, dt=0.02)
-    circuit = massspring_circuit(config, initial_phase=PHASES[:batch] if learning is None else PHASES[learning])
+def _paper(batch: int, lanes: int, mp: pytest.MonkeyPatch, alone: int | None = None):
+    """The paper's first ``batch`` systems (learning per system), or system ``alone`` by itself."""
+    learning = LEARNING[:batch] if alone is None else float(LEARNING[alone])
+    config = PaperConfig(learning=learning, dt=0.02)
+    circuit = massspring_circuit(config, initial_phase=PHASES[:batch] if alone is None else PHASES[alone : alone + 1])
     return _run(circuit, batch, lanes, mp, record=RECORD, every=25, chunk=100)
 
 
@@ -60,7 +62,7 @@ def _assert_system_is(run, i: int, alone) -> None:
 def alone():
     """Each of the 9 paper systems run alone (a batch of 1: the scalar code)."""
     with pytest.MonkeyPatch.context() as mp:
-        return [_paper(1, 1, mp, learning=slice(i, i + 1)) for i in range(len(PHASES))]
+        return [_paper(1, 1, mp, alone=i) for i in range(len(PHASES))]
 
 
 @pytest.mark.parametrize("batch, lanes", [(1, 4), (3, 4), (5, 4), (9, 4), (9, 2)])
