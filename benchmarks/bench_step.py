@@ -1,13 +1,15 @@
 """Step rate of the paper's circuit on the 3-muscle mass-spring against the hand-written numba loop.
 
-RK4, dt = 0.01, float64, learning on (the working configuration), for one system, a batch of 8
-and one of 256, the numba baseline (``benchmarks/numba_paper.py``) measured in the same run;
-prints steps/s and the ratio to numba (the engine's bars: one system >= 1/80 of numba, the batch
->= 0.6; the fused step's goals on one thread: batch 8 >= 2.5, batch 256 >= 3). Beside the fused
-rate, the bound of its step on this core (``benchmarks/limit.py``: its statements per
-system-step over the core's throughput measured in the same run). ``--lanes 1,0`` also runs the
-fused step one system at a time (lanes of 1: the code before lanes) in the same run. Machines
-here are shared and noisy: compare ratios, not absolute rates.
+RK4, dt = 0.01, float64, learning on (the working configuration), for one system, a batch of 8 and
+one of 256, the numba baseline (``benchmarks/numba_paper.py``) measured in the same run; prints
+steps/s and the ratio to numba (the engine's bars: one system >= 1/80 of numba, the batch >= 0.6;
+the fused step's goals on one thread: batch 8 >= 2.5, batch 256 >= 3). Beside the fused rate, the
+bound of its step on this core (``benchmarks/limit.py``: its statements per system-step over the
+core's throughput measured in the same rounds). Numba, the modes and the throughput kernel
+alternate in ``--rounds`` rounds; the ratio is the median over rounds, the rates and the throughput
+the best. ``--lanes 1,0`` also runs the fused step one system at a time (lanes of 1: the code
+before lanes) in the same run, ``--lanes 1,0,4+mvec`` also with glibc's vector libm. Machines here
+are shared and noisy: compare ratios, not absolute rates.
 
     python -m benchmarks.bench_step                      # the fused step, eager too
     python -m benchmarks.bench_step --modes fused --lanes 1,0
@@ -21,7 +23,9 @@ import argparse
 import json
 import math
 import os
+import statistics
 import time
+from collections.abc import Callable
 
 import torch
 
@@ -35,40 +39,48 @@ BARS = {1: 1 / 80, 256: 0.6}
 GOALS = {8: 2.5, 256: 3.0}
 
 
-def numba_rate(batch: int, steps: int, dt: float, repeats: int = 3) -> float:
-    """System-steps/s of the numba loop (best of ``repeats``, after JIT warm-up)."""
+def numba_timer(batch: int, steps: int, dt: float) -> Callable[[], float]:
+    """The seconds of one run of ``steps`` steps of the numba loop (after its JIT warm-up)."""
     rng = torch.Generator().manual_seed(0)
     phases = (torch.rand(batch, 3, generator=rng, dtype=torch.float64) * 2 - 1) * math.pi
     state = ref.initial_state(phases.numpy())
     args = (ref.make_params(), ref.anchors(3), ref.PAPER_CENTERS, ref.PAPER_HEIGHTS)
     ref.run(state, *args, 1, dt)
-    best = math.inf
-    for _ in range(repeats):
+
+    def timed() -> float:
         t0 = time.perf_counter()
         ref.run(state, *args, steps, dt)
-        best = min(best, time.perf_counter() - t0)
-    return batch * steps / best
+        return time.perf_counter() - t0
+
+    return timed
 
 
-def torch_rate(batch: int, steps: int, dt: float, mode: str, chunk: int, repeats: int = 3) -> tuple:
-    """System-steps/s of the circuit, the seconds the first (compiling) call took, and the fused
-    stepper (``None`` in other modes)."""
+def numba_rate(batch: int, steps: int, dt: float, repeats: int = 3) -> float:
+    """System-steps/s of the numba loop (best of ``repeats``, after JIT warm-up)."""
+    timed = numba_timer(batch, steps, dt)
+    return batch * steps / min(timed() for _ in range(repeats))
+
+
+def torch_timer(batch: int, steps: int, dt: float, mode: str, chunk: int) -> tuple:
+    """The seconds of one run of ``steps`` steps of the circuit (a function), the seconds the first
+    (compiling) call took, and the fused stepper (``None`` in other modes)."""
     phases = torch.zeros(batch, 3, dtype=torch.float64)
     phases[:, 1:] = torch.linspace(-3, 3, 2 * batch, dtype=torch.float64).reshape(batch, 2)
     circuit = massspring_circuit(PaperConfig(dt=dt), initial_phase=phases)
-    # the fused step runs a chunk of any length in one call: one call per timed repeat
+    # the fused step runs a chunk of any length in one call: one call per timed run
     chunk = steps if mode == "fused" else chunk
     sim = Simulator(circuit, dt, every=steps, chunk=chunk, stepping=mode, progress=False)
-    state = circuit.initial_state(batch)
     t0 = time.perf_counter()
-    state = sim.run(state, chunk * dt).state
+    state = [sim.run(circuit.initial_state(batch), chunk * dt).state]
     first = time.perf_counter() - t0
-    best = math.inf
-    for _ in range(repeats):
+
+    def timed() -> float:
         t0 = time.perf_counter()
-        state = sim.run(state, steps * dt).state
-        best = min(best, time.perf_counter() - t0)
-    return batch * steps / best, first, getattr(sim, "_compiled", None) if mode == "fused" else None
+        state[0] = sim.run(state[0], steps * dt).state
+        return time.perf_counter() - t0
+
+    # the simulator keeps its fused stepper privately; the bound needs its code
+    return timed, first, getattr(sim, "_compiled", None) if mode == "fused" else None
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -80,40 +92,63 @@ def main(argv: list[str] | None = None) -> dict:
     )
     p.add_argument("--steps", type=int, default=2000, help="steps per timed repeat (compiled modes)")
     p.add_argument("--chunk", type=int, default=4, help="steps per compiled call")
+    p.add_argument("--rounds", type=int, default=5, help="rounds of numba and each mode, alternating")
     p.add_argument("--threads", type=int, default=1, help="torch threads (numba runs on one)")
     p.add_argument("--batches", default="1,8,256")
     p.add_argument(
-        "--lanes", default="0", help="comma list of the fused step's lanes ($NEUROBODY_FUSED_LANES; 0: its default)"
+        "--lanes",
+        default="0",
+        help="comma list of the fused step's lanes ($NEUROBODY_FUSED_LANES; 0: its default), each with +mvec"
+        " for glibc's vector libm ($NEUROBODY_FUSED_LIBMVEC=1)",
     )
     p.add_argument("--json", default=None, help="also write the results here")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     dt = 0.01
     results = {"dt": dt, "threads": args.threads, "chunk": args.chunk, "torch": torch.__version__, "rows": []}
-    machine = throughput() if "fused" in args.modes.split(",") else None
+    machine = None
     runs = [(m, lanes) for m in args.modes.split(",") for lanes in (args.lanes.split(",") if m == "fused" else [""])]
     for batch in (int(b) for b in args.batches.split(",")):
-        base = numba_rate(batch, max(args.steps * 50 // batch, 200), dt)
-        print(f"B = {batch:4d}  numba            {base:12,.0f} system-steps/s")
+        numba_steps = max(args.steps * 50 // batch, 200)
+        numba = numba_timer(batch, numba_steps, dt)
+        timers = []
         for mode, lanes in runs:
             steps = args.steps if mode != "eager" else max(args.steps // 20, 20)
-            os.environ["NEUROBODY_FUSED_LANES"] = lanes or "0"
-            rate, first, stepper = torch_rate(batch, steps, dt, mode, args.chunk)
-            ratio = rate / base
-            bars = [
-                f"{'meets' if ratio >= bar else 'misses'} the {what} {bar:.4g}"
-                for what, bar in (("bar", BARS.get(batch)), ("goal", GOALS.get(batch) if mode == "fused" else None))
-                if bar
-            ]
-            name = f"{mode}/{stepper.lanes}" if stepper is not None else mode
+            lanes, _, libm = lanes.partition("+")
+            os.environ["NEUROBODY_FUSED_LANES"], os.environ["NEUROBODY_FUSED_LIBMVEC"] = (
+                lanes or "0",
+                str(int(bool(libm))),
+            )
+            timers.append((mode, steps, *torch_timer(batch, steps, dt, mode, args.chunk)))
+        # numba and the modes alternate, so that a shared machine's changing load hits all alike
+        base, rates = [], [[] for _ in timers]
+        for _ in range(args.rounds):
+            if any(m == "fused" for m, _ in runs):
+                machine = throughput(repeats=1).best(machine)
+            base.append(batch * numba_steps / numba())
+            for k, (_, steps, timed, _, _) in enumerate(timers):
+                rates[k].append(batch * steps / timed())
+        print(f"B = {batch:4d}  numba            {max(base):12,.0f} system-steps/s (best of {args.rounds})")
+        for (mode, _, _, first, stepper), rate in zip(timers, rates, strict=True):
+            ratio = statistics.median(r / b for r, b in zip(rate, base, strict=True))
+            marks = (("bar", BARS.get(batch)), ("goal", GOALS.get(batch) if mode == "fused" else None))
+            bars = [f"{'meets' if ratio >= bar else 'misses'} the {what} {bar:.4g}" for what, bar in marks if bar]
+            name = f"{mode}/{stepper.lanes}{'+mvec' if stepper.libmvec else ''}" if stepper is not None else mode
             print(
-                f"B = {batch:4d}  torch {name:11s} {rate:12,.0f} system-steps/s  ratio {ratio:.4f}  "
+                f"B = {batch:4d}  torch {name:11s} {max(rate):12,.0f} system-steps/s  median ratio {ratio:.4f}  "
                 f"(first call {first:.1f} s)  {', '.join(bars)}"
             )
             if stepper is not None:
-                print("\n".join(limit_lines(stepper, rate, machine)))
+                print("\n".join(limit_lines(stepper, max(rate), machine)))
             results["rows"].append(
-                {"batch": batch, "mode": name, "rate": rate, "numba": base, "ratio": ratio, "first_call_s": first}
+                {
+                    "batch": batch,
+                    "mode": name,
+                    "rate": max(rate),
+                    "numba": max(base),
+                    "ratio": ratio,
+                    "first_call_s": first,
+                }
             )
     if args.json:
         with open(args.json, "w") as f:

@@ -57,6 +57,16 @@ class Throughput:
     lane_per_ns: float
     call_ns: float
 
+    def best(self, other: Throughput | None) -> Throughput:
+        """The better of two measurements, rate by rate (a shared machine's load only slows one)."""
+        if other is None:
+            return self
+        return Throughput(
+            max(self.scalar_per_ns, other.scalar_per_ns),
+            max(self.lane_per_ns, other.lane_per_ns),
+            min(self.call_ns, other.call_ns),
+        )
+
 
 def throughput(repeats: int = 5) -> Throughput:
     """The kernel's rates, best of ``repeats`` (a shared machine's load only slows a repeat)."""
@@ -84,10 +94,11 @@ def limit_lines(stepper: FusedStepper, measured: float, machine: Throughput) -> 
     calls = sum(len(CALLS.findall(line)) for line in stepper.step_code)
     scalar = 1e9 / (statements / machine.scalar_per_ns + calls * machine.call_ns)
     lanes = 1e9 / (statements / machine.lane_per_ns + calls * machine.call_ns)
+    mine = lanes if stepper.lanes > 1 else scalar
     return [
         f"  limit: {statements} statements per system-step ({calls} libm calls); this core:"
         f" {machine.scalar_per_ns:.2f} scalar ops/ns, {machine.lane_per_ns:.2f} lane ops/ns (4 lanes),"
         f" exp {machine.call_ns:.1f} ns",
         f"  bound: scalar {scalar:12,.0f}  lanes of 4 with libm per lane {lanes:12,.0f} system-steps/s;"
-        f" measured {measured:12,.0f} = {measured / lanes:.2f} of the lanes' bound",
+        f" measured {measured:12,.0f} = {measured / mine:.2f} of the bound of its lanes ({stepper.lanes})",
     ]

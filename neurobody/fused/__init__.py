@@ -15,15 +15,17 @@ compiled with the system's C++ compiler and called through ``ctypes``: nothing i
 step and the state stays in local variables. Each local is a lane of ``W`` systems, a vector of
 the CPU's vector instructions (:mod:`~neurobody.fused.lanes`: 4 float64 or 8 float32 with AVX2; a
 batch of one system is scalar code), with each system's arithmetic unchanged: a batch equals its
-systems run alone, to the bit. The lanes of a call may be split over threads (``threads``). Any circuit of blocks takes this path, a user's own blocks
-included, as long as its step uses the aten operations in :data:`ELEMENTWISE` and the shape
-operations below (an unsupported one raises :class:`FusionError`, naming it); nothing in it knows
-the paper's circuit. Requirements that tracing imposes: blocks never mix systems (the trace is of
-one), a step's Python control flow does not depend on tensor values, and what a block holds per
-system is declared (:meth:`~neurobody.block.Block.register_per_system`): every other tensor it
-holds (a buffer, an ``nn.Parameter``, a plain attribute) is shared by the systems. Integers
-shared by the systems (an index permutation) are compiled in, so that they can index. A tensor
-that requires a gradient is refused: autograd follows eager stepping only.
+systems run alone, to the bit. The lanes of a call may be split over threads (``threads``).
+
+Any circuit of blocks takes this path, a user's own blocks included, as long as its step uses the
+aten operations in :data:`ELEMENTWISE` and the shape operations below (an unsupported one raises
+:class:`FusionError`, naming it); nothing in it knows the paper's circuit. Requirements that
+tracing imposes: blocks never mix systems (the trace is of one), a step's Python control flow does
+not depend on tensor values, and what a block holds per system is declared
+(:meth:`~neurobody.block.Block.register_per_system`): every other tensor it holds (a buffer, an
+``nn.Parameter``, a plain attribute) is shared by the systems. Integers shared by the systems (an
+index permutation) are compiled in, so that they can index. A tensor that requires a gradient is
+refused: autograd follows eager stepping only.
 
 Events are kept as :meth:`~neurobody.simulator.Simulator.advance_loop` keeps them: the first
 ``slots`` of each kind per system and chunk, with their step index, and the count.

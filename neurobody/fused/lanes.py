@@ -9,9 +9,14 @@ conversions are IEEE operations in a vector as in a scalar (and contraction into
 multiply-adds is off, :data:`~neurobody.fused.build.CXXFLAGS`); a branch (``where``, ``clamp``,
 a minimum) is a select of both sides; a mathematical function (exp, tanh, atan2, pow, ...) is
 libm's scalar function called on each lane. So a system's numbers do not depend on the lanes it
-shares, nor on the batch: a batch equals its systems run one by one, to the bit. (A vector libm,
-glibc's libmvec, would compute exp and tanh four at a time, but to within 4 ulp of libm's: a
-system's numbers would then depend on whether it ran in a lane or alone.)
+shares, nor on the batch: a batch equals its systems run one by one, to the bit.
+
+Those calls are most of a lane's time on the paper's circuit (51 per system-step). glibc's vector
+libm (libmvec) computes exp, tanh, sin, cos and atan2 of four float64 lanes at once, within 4 ulp
+of libm's scalar results, not equal to them: it is opt-in (``$NEUROBODY_FUSED_LIBMVEC=1``, see
+:func:`vector_libm`), and then a single system runs in a lane of four too (the other three repeat
+it), so that a system's numbers still do not depend on its batch. A co-simulation, stepped one
+system at a time, keeps libm's scalar functions.
 
 Booleans are lanes of masks (-1 true, 0 false) of the 64-bit integer type that ``int64_t`` is
 not, so that C++ overloads tell them from int64 lanes; every boolean the step computes is made
@@ -20,22 +25,35 @@ a mask again (``nb_cvt<bool>``), so that arithmetic on booleans stays as C++ doe
 
 from __future__ import annotations
 
+import os
+
 import torch
 
-__all__ = ["lanes_for", "preamble"]
+__all__ = ["LIBMVEC_FLAGS", "lanes_for", "preamble", "vector_libm"]
+
+#: how the step links glibc's vector libm
+LIBMVEC_FLAGS = ("-lmvec",)
+
+
+def vector_libm() -> bool:
+    """Whether float64 lanes of 4 call glibc's vector libm (``$NEUROBODY_FUSED_LIBMVEC=1``)."""
+    return os.environ.get("NEUROBODY_FUSED_LIBMVEC", "0") == "1"
 
 
 def lanes_for(dtype: torch.dtype, batch: int) -> int:
     """The systems a lane holds by default: a 32-byte vector's worth (AVX2: 4 float64, 8 float32),
-    or 1 where the batch is a single system (a lane of one is the scalar code)."""
-    return 1 if batch <= 1 else 32 // torch.empty((), dtype=dtype).element_size()
+    or 1 where the batch is a single system (a lane of one is the scalar code; with the vector
+    libm a lane of 4 float64, so that a system's numbers do not depend on its batch)."""
+    lanes = 32 // torch.empty((), dtype=dtype).element_size()
+    return 1 if batch <= 1 and not (vector_libm() and dtype == torch.float64) else lanes
 
 
-def preamble(lanes: int) -> str:
-    """The C++ that the generated step starts with: lanes of ``lanes`` systems."""
+def preamble(lanes: int, libmvec: bool = False) -> str:
+    """The C++ that the generated step starts with: lanes of ``lanes`` systems (``libmvec``: float64
+    lanes of 4 call glibc's vector libm, linked with :data:`LIBMVEC_FLAGS`)."""
     if lanes < 1 or lanes & (lanes - 1):
         raise ValueError(f"lanes must be a power of two, got {lanes}")
-    return f"#define NB_W {lanes}\n" + _PREAMBLE
+    return f"#define NB_W {lanes}\n" + ("#define NB_LIBMVEC 1\n" if libmvec else "") + _PREAMBLE
 
 
 _PREAMBLE = r"""
@@ -128,6 +146,19 @@ NB_MAP(nb_atan2, std::atan2) NB_MAP(nb_hypot, std::hypot) NB_MAP(nb_asin, std::a
 NB_MAP(nb_erf, std::erf) NB_MAP(nb_log2, std::log2) NB_MAP(nb_log10, std::log10) NB_MAP(nb_exp2, std::exp2)
 NB_MAP(nb_floor, std::floor) NB_MAP(nb_ceil, std::ceil) NB_MAP(nb_trunc, std::trunc)
 NB_MAP(nb_nearbyint, std::nearbyint) NB_MAP(nb_pow, std::pow) NB_MAP(nb_fmod, std::fmod)
+#if defined(NB_LIBMVEC) && defined(__AVX2__) && NB_W == 4
+// glibc's vector libm (within 4 ulp of its scalar functions): opt-in
+#define NB_MVEC(name, f, ...) \
+  extern "C" __m256d f(__VA_ARGS__); \
+  static inline nb_vf64 name(nb_vf64 a) { return (nb_vf64)f((__m256d)a); }
+NB_MVEC(nb_exp, _ZGVdN4v_exp, __m256d) NB_MVEC(nb_tanh, _ZGVdN4v_tanh, __m256d)
+NB_MVEC(nb_sin, _ZGVdN4v_sin, __m256d) NB_MVEC(nb_cos, _ZGVdN4v_cos, __m256d)
+NB_MVEC(nb_log, _ZGVdN4v_log, __m256d)
+extern "C" __m256d _ZGVdN4vv_atan2(__m256d, __m256d);
+static inline nb_vf64 nb_atan2(nb_vf64 a, nb_vf64 b) { return (nb_vf64)_ZGVdN4vv_atan2((__m256d)a, (__m256d)b); }
+static inline nb_vf64 nb_atan2(nb_vf64 a, double b) { return nb_atan2(a, nb_put<double>(b)); }
+static inline nb_vf64 nb_atan2(double a, nb_vf64 b) { return nb_atan2(nb_put<double>(a), b); }
+#endif
 // a square root is exact (IEEE) in a vector instruction as in a scalar one
 template <class X> static inline auto nb_sqrt(X x) {
 #ifdef __AVX__

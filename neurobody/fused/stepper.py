@@ -18,7 +18,7 @@ from torch.fx.experimental.proxy_tensor import make_fx
 from ..body import CompiledBody
 from ..circuit import Circuit
 from .build import build_library
-from .lanes import lanes_for, preamble
+from .lanes import LIBMVEC_FLAGS, lanes_for, preamble, vector_libm
 from .lowering import Lowering, constant_array
 from .scalar import CTYPES, Emitter, FusionError, Sym, code_of
 
@@ -108,6 +108,8 @@ class FusedStepper:
             lanes = int(os.environ.get("NEUROBODY_FUSED_LANES", 0)) or lanes_for(self.dtype, batch)
         #: systems per lane of the compiled step
         self.lanes = 1 if coupling is not None else int(lanes)
+        #: whether the lanes call glibc's vector libm (:func:`~neurobody.fused.lanes.vector_libm`)
+        self.libmvec = vector_libm() and self.dtype == torch.float64 and self.lanes == 4
         named = _named_tensors(circuit)
         grad = [name for name, b in named if b.requires_grad]
         if grad:
@@ -185,7 +187,7 @@ class FusedStepper:
         self.source = source
         #: statements per step of one system (the work a call's threads share)
         self.statements = max(1, source.count(";"))
-        self.lib = build_library(source)
+        self.lib = build_library(source, LIBMVEC_FLAGS if self.libmvec else ())
         self.fn = self.lib.nb_chunk
         self.fn.restype = None
         self.fn.argtypes = [
@@ -299,7 +301,7 @@ class FusedStepper:
         n_ev = len(self.names)
         states = [f"c{j}" for j in range(dc)] + [f"d{j}" for j in range(dd)]
         lines = [
-            preamble(self.lanes),
+            preamble(self.lanes, self.libmvec),
             # args: the state (yc then yd, [D, B] each), the finite flag, the buffers, the events, the samples
             # systems b_lo..b_hi-1; each writes only its own state, events and samples
             "static void nb_range(int64_t B, int64_t b_lo, int64_t b_hi, int64_t n, int64_t skip, double t0,",

@@ -5,6 +5,8 @@ paper's events (the CPG phase) and threshold crossings at different steps of one
 
 from __future__ import annotations
 
+import platform
+
 import numpy as np
 import pytest
 import torch
@@ -96,3 +98,14 @@ def test_lanes_are_a_power_of_two():
     assert [lanes_for(torch.float64, 8), lanes_for(torch.float32, 8), lanes_for(torch.float64, 1)] == [4, 8, 1]
     with pytest.raises(ValueError, match="power of two"):
         preamble(3)
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64" or platform.system() != "Linux", reason="glibc's libmvec on x86-64")
+def test_the_vector_libm_keeps_a_batch_equal_to_its_systems_alone(alone, monkeypatch):
+    """With glibc's vector libm (``$NEUROBODY_FUSED_LIBMVEC=1``) a system alone runs in a lane of 4
+    too: a batch of 5 still equals its systems alone, to the bit, with numbers that are not libm's."""
+    monkeypatch.setenv("NEUROBODY_FUSED_LIBMVEC", "1")
+    run = _paper(5, 4, monkeypatch)
+    for i in range(5):
+        _assert_system_is(run, i, _paper(1, 4, monkeypatch, alone=i))
+    assert not torch.equal(run.records["performance", "E"][:1], alone[0].records["performance", "E"])
