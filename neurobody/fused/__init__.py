@@ -38,7 +38,9 @@ covers many control steps with no Python between them.
 
 The compiled libraries are kept by the hash of their source in ``$NEUROBODY_CACHE/fused`` (by
 default in the temporary folder), so a circuit compiles once per machine; ``$CXX`` and
-``$NEUROBODY_CXXFLAGS`` choose the compiler and its options.
+``$NEUROBODY_CXXFLAGS`` choose the compiler and its options,
+``$NEUROBODY_FUSED_LANES`` the systems of a lane (1: one at a time) and ``$NEUROBODY_FUSED_LIBMVEC=1``
+glibc's vector libm (:mod:`~neurobody.fused.lanes`).
 """
 
 from .build import CXXFLAGS, build_library, compiler
