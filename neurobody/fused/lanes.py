@@ -15,8 +15,11 @@ Those calls are most of a lane's time on the paper's circuit (51 per system-step
 libm (libmvec) computes exp, tanh, sin, cos and atan2 of four float64 lanes at once, within 4 ulp
 of libm's scalar results, not equal to them: it is opt-in (``$NEUROBODY_FUSED_LIBMVEC=1``, see
 :func:`vector_libm`), and then a single system runs in a lane of four too (the other three repeat
-it), so that a system's numbers still do not depend on its batch. A co-simulation, stepped one
-system at a time, keeps libm's scalar functions.
+it), so that a system's numbers still do not depend on its batch.
+
+In a co-simulation (:class:`~neurobody.fused.Coupling`) the neural step runs in lanes and the
+body's C entry points are called system by system (a lane's systems in turn); a system whose body
+fails stops alone, its lane computing on for the others.
 
 Booleans are lanes of masks (-1 true, 0 false) of the 64-bit integer type that ``int64_t`` is
 not, so that C++ overloads tell them from int64 lanes; every boolean the step computes is made
@@ -118,6 +121,11 @@ template <class T> static inline nb_lanes<T> nb_gather(const T* p, int64_t strid
     for (int l = 0; l < NB_W; ++l) r[l] = std::is_same_v<T, bool> ? -(int)p[idx[l] * stride] : p[idx[l] * stride];
     return r;
   }
+}
+// lane l of x set to v (a scalar: x itself)
+template <class X, class S> static inline void nb_set(X& x, int l, S v) {
+  if constexpr (nb_is_vec<X>) x[l] = v;
+  else x = v;
 }
 template <class X> static inline bool nb_any(X x) {
   if constexpr (!nb_is_vec<X>) return x;

@@ -66,9 +66,8 @@ class FusedStepper:
             control steps.
         lanes: systems computed at once, in the lanes of vector instructions
             (:mod:`~neurobody.fused.lanes`; ``None``: ``$NEUROBODY_FUSED_LANES``, else
-            :func:`~neurobody.fused.lanes.lanes_for`); the numbers do not depend on it. A
-            co-simulation steps one system at a time: its body's physics, called per system, is
-            most of its work, and a system whose body fails stops alone.
+            :func:`~neurobody.fused.lanes.lanes_for`); the numbers do not depend on it. In a
+            co-simulation the body is called system by system, a lane's systems in turn.
 
     Raises:
         FusionError: the step uses an operation the fusion does not support, or no C++ compiler.
@@ -107,7 +106,7 @@ class FusedStepper:
         if lanes is None:
             lanes = int(os.environ.get("NEUROBODY_FUSED_LANES", 0)) or lanes_for(self.dtype, batch)
         #: systems per lane of the compiled step
-        self.lanes = 1 if coupling is not None else int(lanes)
+        self.lanes = int(lanes)
         #: whether the lanes call glibc's vector libm (:func:`~neurobody.fused.lanes.vector_libm`)
         self.libmvec = vector_libm() and self.dtype == torch.float64 and self.lanes == 4
         named = _named_tensors(circuit)
@@ -241,6 +240,8 @@ class FusedStepper:
         assign += [f"yc{k} = nb_put<{T}>(n_yc{k});" for k in range(dc)]
         assign += [f"yd{k} = nb_put<{T}>(n_yd{k});" for k in range(dd)]
         events, ev_decl, ev_store = [], [], []
+        # in a co-simulation, a system whose body failed has stopped: its lane computes on unused
+        stopped = " || failed_at[l]" if self.coupling is not None else ""
         slot = 4  # pointers per kind of event: count, step, time, values
         for k in range(len(self.names)):
             mask, time, values = outs[2 + 3 * k : 5 + 3 * k]
@@ -257,7 +258,7 @@ class FusedStepper:
             events += [
                 f"if (nb_any({m})) {{",
                 "  for (int l = 0; l < nl; ++l) {",
-                f"    if (!nb_at({m}, l)) continue;",
+                f"    if (!nb_at({m}, l){stopped}) continue;",
                 f"    if ({p}_n[l] < {self.slots}) {{",
                 f"      {p}_step[{p}_n[l] * B + b + l] = i;",
                 f"      {p}_time[{p}_n[l] * B + b + l] = nb_at({code_of(time.reshape(-1)[0])}, l);",
@@ -283,7 +284,12 @@ class FusedStepper:
                 f"  out[{k}][(s * B + b + l) * {flat.size} + {j}] = nb_at({code_of(v)}, l);" for j, v in enumerate(flat)
             ]
         read = em_read.live([x for o in read_outs for x in o.reshape(-1)])
-        read += ["for (int l = 0; l < nl; ++l) {", *samples, "}"]
+        read += [
+            "for (int l = 0; l < nl; ++l) {",
+            *([f"  if ({stopped[4:]}) continue;"] if stopped else []),
+            *samples,
+            "}",
+        ]
         observe, act, body_decl, body_store = self._coupling_code(
             g_command, inputs, dc, dd, first_event, n_reads=len(read_outs)
         )
@@ -321,7 +327,7 @@ class FusedStepper:
             *(f"    nb_lanes<{T}> yc{k} = nb_gather(yc + {k} * B, 1, idx);" for k in range(dc)),
             *(f"    nb_lanes<{T}> yd{k} = nb_gather(yd + {k} * B, 1, idx);" for k in range(dd)),
             *(f"    int64_t e{k}_n[NB_W] = {{}};" for k in range(n_ev)),
-            *(["    int64_t failed_at = 0;"] if self.coupling is not None else []),
+            *(["    int64_t failed_at[NB_W] = {};"] if self.coupling is not None else []),
             "    for (int64_t i = 0; i < n; ++i) {",
             *("      " + x for x in observe),
             # the time of the run's step offset + i from its start t0 (an int to double, then one
@@ -329,11 +335,14 @@ class FusedStepper:
             f"      const double t = t0 + (double)(offset + i) * {dt!r};",
             *("      " + x for x in body + events + assign + in_loop + act),
             "    }",
-            *("    " + x for x in body_store),
             "    for (int l = 0; l < nl; ++l) {",
-            *("      " + x for x in ev_store),
+            *("      " + x for x in ev_store + body_store),
+            # a stopped system's state was stored when it stopped
+            *([f"      if ({stopped[4:]}) continue;"] if stopped else []),
             *(f"      y{k[0]}[{k[1:]} * B + b + l] = nb_at(y{k}, l);" for k in states),
-            *(f"      all_finite = all_finite && std::isfinite(nb_at(y{k}, l));" for k in states),
+            "    }",
+            "    for (int l = 0; l < nl; ++l) {",
+            *(f"      all_finite = all_finite && std::isfinite(y{k[0]}[{k[1:]} * B + b + l]);" for k in states),
             "    }",
             *("    " + x for x in at_end),
             "  }",
@@ -367,7 +376,8 @@ class FusedStepper:
     def _coupling_code(self, g_command, inputs, dc: int, dd: int, first_event: int, n_reads: int) -> tuple:
         """The co-simulation's code (:class:`Coupling`): the body's outputs into the held rows at
         the start of each control step, the command to the body at its end (a system whose body
-        fails stops, ``failed_at`` its step + 1), their declarations and the failure's store."""
+        fails stops, ``failed_at`` its step + 1, while the others of its lane go on), their
+        declarations and the failure's store."""
         if self.coupling is None:
             return [], [], [], []
         T, c = CTYPES[self.dtype], self.coupling
@@ -385,19 +395,32 @@ class FusedStepper:
         ]
         observe = [
             f"if (i % {c.control_steps} == 0) {{",
-            f"  double obs[{len(c.rows)}];",
-            "  body_observe(body, b, obs);",
-            *(f"  yd{r} = ({T})obs[{j}];" for j, r in enumerate(c.rows)),
+            "  for (int l = 0; l < nl; ++l) {",
+            "    if (failed_at[l]) continue;",
+            f"    double obs[{len(c.rows)}];",
+            "    body_observe(body, b + l, obs);",
+            *(f"    nb_set(yd{r}, l, ({T})obs[{j}]);" for j, r in enumerate(c.rows)),
+            "  }",
             "}",
         ]
+        states = [f"c{j}" for j in range(dc)] + [f"d{j}" for j in range(dd)]
+        cmd = [f"(double)nb_at({code_of(v)}, l)" for v in command]
         act = [
             f"if ((i + 1) % {c.control_steps} == 0) {{",
             *("  " + x for x in em.live(list(command))),
-            f"  const double cmd[{command.size}] = {{{', '.join(f'(double){code_of(v)}' for v in command)}}};",
-            "  if (body_act(body, b, cmd)) { failed_at = i + 1; break; }",
+            "  bool running = false;",
+            "  for (int l = 0; l < nl; ++l) {",
+            "    if (failed_at[l]) continue;",
+            f"    const double cmd[{command.size}] = {{{', '.join(cmd)}}};",
+            "    if (!body_act(body, b + l, cmd)) { running = true; continue; }",
+            # the system stops here: its state as the step left it
+            "    failed_at[l] = i + 1;",
+            *(f"    y{k[0]}[{k[1:]} * B + b + l] = nb_at(y{k}, l);" for k in states),
+            "  }",
+            "  if (!running) break;",
             "}",
         ]
-        return observe, act, decl, ["failed[b] = failed_at;"]
+        return observe, act, decl, ["failed[b + l] = failed_at[l];"]
 
     def fits(self, yc: Tensor, yd: Tensor) -> bool:
         """Whether this compiled step runs the state ``(yc, yd)`` with the circuit's tensors as
