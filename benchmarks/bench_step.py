@@ -79,8 +79,8 @@ def torch_timer(batch: int, steps: int, dt: float, mode: str, chunk: int) -> tup
         state[0] = sim.run(state[0], steps * dt).state
         return time.perf_counter() - t0
 
-    # the stepping strategy keeps its fused stepper privately; the bound needs its code
-    return timed, first, getattr(sim.strategy, "_compiled", None) if mode == "fused" else None
+    # the bound needs the fused stepper's code
+    return timed, first, sim.strategy.fused if mode == "fused" else None
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -14,6 +14,7 @@ from neurobody.architectures import PaperConfig, paper_circuit, paper_wires
 from neurobody.block import register_parameters
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused import compiler
+from neurobody.strategies import SteppingStrategy
 from tests.helpers import ROOT, Oscillator, assert_runs_close, python_blocks
 
 pytestmark = [
@@ -184,7 +185,7 @@ def test_a_long_fused_chunk_has_slots_for_its_length(monkeypatch):
     sim = Simulator(circuit, 0.01, record=["tick.n"], every=10_000, chunk=5000, progress=False, stepping="fused")
     assert sim.chunk == 5000
     eager = []
-    monkeypatch.setattr(Simulator, "advance", lambda *a, **k: eager.append(1) or pytest.fail("stepped eagerly"))
+    monkeypatch.setattr(SteppingStrategy, "advance", lambda *a, **k: eager.append(1) or pytest.fail("stepped eagerly"))
     run = sim.run(circuit.initial_state(1), 100.0)
     assert not eager
     assert torch.as_tensor(run.events["tick.tick"].values)[:, 0].tolist() == [400.0 * k for k in range(1, 26)]

@@ -34,7 +34,7 @@ def _run(circuit: Circuit, batch: int, lanes: int, mp: pytest.MonkeyPatch, dtype
     mp.setenv("NEUROBODY_FUSED_LANES", str(lanes))
     sim = Simulator(circuit, 0.02, stepping="fused", progress=False, **kw)
     run = sim.run(circuit.initial_state(batch, dtype=dtype), 20.0)
-    assert run.meta["stepping"] == "fused" and sim.strategy._compiled.lanes == lanes
+    assert run.meta["stepping"] == "fused" and sim.strategy.fused.lanes == lanes
     return run
 
 
