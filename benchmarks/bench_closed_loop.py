@@ -50,10 +50,10 @@ from mujoco.batch import Batch
 
 from bodies.quadruped import quadruped_body
 from bodies.swimmer import swimmer_body
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.blocks.constants import PERIOD
 from neurobody.body import HeldBody
-from neurobody.simulator import Simulator
 
 TAU, DT, CONTROL_STEPS = 0.2, 0.01, 2
 RECORD = ["performance.E", "controller.mu", "controller.E_d", "phase.phi", "body.com_pos"]

@@ -22,10 +22,10 @@ import time
 import torch
 from tensordict import TensorDict
 
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.envs import CircuitEnv
 from neurobody.experiments.massspring import massspring_circuit
-from neurobody.simulator import Simulator
 
 DT = 0.01
 OBSERVED = ["phase.phi", "performance.E", "controller.mu"]

@@ -25,10 +25,10 @@ from pathlib import Path
 import torch
 
 from benchmarks.results import save_results
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.recording import Recorder
-from neurobody.simulator import Simulator
 
 #: the explore recipe's recorded keys
 RECORD = ["controller.mu", "controller.E_d", "performance.E", "phase.phi", "plasticity.w"]

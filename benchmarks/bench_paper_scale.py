@@ -44,11 +44,11 @@ import time
 import torch
 
 from benchmarks.bench_step import numba_rate
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.constants import PERIOD
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.experiments.runs import LOOP_CHUNK
-from neurobody.simulator import Simulator
 
 #: the paper's run length per system, and the goals
 PAPER_PERIODS = 1.25e5

@@ -53,10 +53,10 @@ import torch
 
 from benchmarks import numba_paper as ref
 from benchmarks.results import save_results
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused.build import CXXFLAGS
-from neurobody.simulator import Simulator
 
 DT = 0.01
 N = 3

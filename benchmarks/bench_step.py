@@ -31,9 +31,9 @@ import torch
 
 from benchmarks import numba_paper as ref
 from benchmarks.limit import limit_lines, throughput
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
-from neurobody.simulator import Simulator
 
 BARS = {1: 1 / 80, 256: 0.6}
 GOALS = {8: 2.5, 256: 3.0}

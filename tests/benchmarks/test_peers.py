@@ -21,9 +21,9 @@ def _installed(package: str):
 @pytest.fixture(scope="module")
 def fused():
     """The initial state of 3 systems and the fused step's state after ``STEPS`` steps, flat."""
+    from neurobody import Simulator
     from neurobody.architectures import PaperConfig
     from neurobody.experiments.massspring import massspring_circuit
-    from neurobody.simulator import Simulator
 
     circuit = massspring_circuit(PaperConfig(dt=bp.DT), initial_phase=bp.phases(3))
     state = circuit.initial_state(3)

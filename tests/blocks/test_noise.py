@@ -17,12 +17,11 @@ import numpy as np
 import pytest
 import torch
 
-from neurobody import Circuit
+from neurobody import Circuit, Simulator
 from neurobody.blocks.afferents import SensorNoise
 from neurobody.blocks.motor import MotorNoise
 from neurobody.blocks.noise import OrnsteinUhlenbeck, mix32, normals, uniforms
 from neurobody.recording import Run
-from neurobody.simulator import Simulator
 
 Z = 5.0
 F64 = torch.float64

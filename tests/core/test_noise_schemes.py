@@ -14,10 +14,9 @@ import math
 import pytest
 import torch
 
-from neurobody import Circuit
+from neurobody import Circuit, Simulator
 from neurobody.blocks.noise import OrnsteinUhlenbeck
 from neurobody.integrators import euler_step, rk4_step
-from neurobody.simulator import Simulator
 
 THETA, SIGMA, DT = 5.0, 1.0, 0.1
 A = THETA * DT

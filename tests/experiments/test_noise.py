@@ -9,6 +9,7 @@ import json
 import pytest
 import torch
 
+from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.experiments.noise import (
@@ -20,7 +21,6 @@ from neurobody.experiments.noise import (
     statistics_table,
 )
 from neurobody.experiments.runs import Stepping
-from neurobody.simulator import Simulator
 
 PHASES = torch.tensor([[0.0, 2.0, -2.0], [0.0, -2.5, 1.0]], dtype=torch.float64)
 CONFIG = PaperConfig(learning=torch.tensor([0.0, 1.0]), dt=0.05)

@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from neurobody import Circuit
+from neurobody import Circuit, Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
 from neurobody.fused import compiler
 from neurobody.fused.lanes import lanes_for, preamble
-from neurobody.simulator import Simulator
 from tests.helpers import CrossingCounter, Oscillator
 
 pytestmark = [
