@@ -77,3 +77,14 @@ def test_tiny_massspring_study_compares_every_arm_with_the_single_lineage():
     with pytest.raises(ValueError, match="arms"):
         DarwinianSettings(arms=("single", "cma_es"))
 
+
+def test_tiny_quadruped_study_runs_the_island_model_on_mujoco_bodies():
+    # eager: the fused co-simulation with an archive takes minutes to compile (docs/beyond_paper_darwinian.md)
+    settings = DarwinianSettings(
+        robot="quadruped", systems=2, periods=2.0, island_size=2, migration_periods=0.5, every=10,
+        arms=("single", "archive", "islands"), speed_scale=2.0, archive_size=2, stepping="eager",
+    )  # fmt: skip
+    study = darwinian_study(settings)
+    assert set(study.comparison) == {"archive", "islands"}
+    assert set(study.comparison["islands"]) == {"best_E", "reach_s", "reached", "gaits"}
+    assert study.speed_scale == 2.0 and study.threshold == 1.2
