@@ -33,7 +33,6 @@ for ``loop`` the kernels called and buffers allocated per iteration of inductor'
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import re
@@ -44,6 +43,7 @@ import time
 import torch
 
 from benchmarks.bench_step import numba_rate
+from benchmarks.results import save_results
 from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.blocks.constants import PERIOD
@@ -178,10 +178,7 @@ def main(argv: list[str] | None = None) -> dict:
     if fused:
         ok = "meets" if max(fused) <= GOAL_COMPILE_S else "misses"
         print(f"fused: slowest first call (a cold compile) {max(fused):.1f} s ({ok} the goal of {GOAL_COMPILE_S} s)")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
-    return results
+    return save_results(results, args.json)
 
 
 if __name__ == "__main__":

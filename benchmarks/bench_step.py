@@ -20,7 +20,6 @@ are shared and noisy: compare ratios, not absolute rates.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import statistics
@@ -31,6 +30,7 @@ import torch
 
 from benchmarks import numba_paper as ref
 from benchmarks.limit import limit_lines, throughput
+from benchmarks.results import save_results
 from neurobody import Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.experiments.massspring import massspring_circuit
@@ -150,10 +150,7 @@ def main(argv: list[str] | None = None) -> dict:
                     "first_call_s": first,
                 }
             )
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
-    return results
+    return save_results(results, args.json)
 
 
 if __name__ == "__main__":
