@@ -125,7 +125,6 @@ class Simulator:
         resolved = [circuit.resolve(k) for k in record]
         self.record_keys: list[PortRef] = [r for r, _ in resolved]
         self._shapes = {(r.block, r.port): s for r, s in resolved}
-        self._keys = [(r.block, r.port) for r in self.record_keys]
         self.every = int(every)
         self.progress = progress
         self.checkpoint_seconds = float(checkpoint_seconds)
