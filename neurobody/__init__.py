@@ -1,6 +1,6 @@
 """neurobody: composable neural blocks, circuits and integrators for embodied motor learning."""
 
-from .block import Block, Event, Port, as_parameter, heaviside
+from .block import Block, Event, Port, Transition, as_parameter, heaviside
 from .body import BODY_INPUT, BODY_OUTPUTS, ExternalBody, NativeBody
 from .circuit import Circuit, PortRef, WiringError
 from .fused import FusionError
@@ -18,6 +18,7 @@ __all__ = [
     "Block",
     "Event",
     "Port",
+    "Transition",
     "as_parameter",
     "heaviside",
     "BODY_INPUT",

@@ -10,15 +10,17 @@ value per unit or ``(N, 2 * N)`` for a weight matrix; the tensors it carries are
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 from torch import Tensor, nn
 
 TensorMap = Mapping[str, Tensor]
 
-__all__ = ["Port", "Block", "Event", "as_parameter", "heaviside"]
+__all__ = ["Port", "Block", "Event", "Transition", "as_parameter", "heaviside"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,28 @@ class Event:
     mask: Tensor
     time: Tensor
     values: Tensor
+
+
+class Transition(NamedTuple):
+    """One step of a circuit from ``t`` to ``t + dt``, as a block's :meth:`Block.update` sees it:
+    the block's state and inputs at both ends of the step (e.g. a zero crossing of an input
+    between ``inputs_before`` and ``inputs_after``, located by linear interpolation in ``dt``).
+
+    Attributes:
+        before: the block's state ports at ``t``.
+        after: the block's state ports at ``t + dt``, as the integrator left them.
+        inputs_before: the block's inputs at ``t``.
+        inputs_after: the block's inputs at ``t + dt``.
+        t: the step's start time (a 0-d tensor, or ``[B]``).
+        dt: the step.
+    """
+
+    before: TensorMap
+    after: TensorMap
+    inputs_before: TensorMap
+    inputs_after: TensorMap
+    t: Tensor
+    dt: float
 
 
 def _float64(value: float | Tensor, what: str) -> Tensor:
@@ -134,6 +158,18 @@ class Block(nn.Module):
 
     has_update: bool = False
 
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        update = cls.__dict__.get("update")
+        if update is not None and len(inspect.signature(update).parameters) != 2:
+            # the former update(self, before, after, inputs_before, inputs_after, t, dt) would fail
+            # later, deep in a step, with a confusing count of missing arguments
+            raise TypeError(
+                f"{cls.__name__}.update{inspect.signature(update)} must be update(self, step: Transition):"
+                " the state and inputs before and after the step are step.before, step.after,"
+                " step.inputs_before, step.inputs_after, with step.t and step.dt"
+            )
+
     def __init__(self) -> None:
         super().__init__()
         self.state_ports: tuple[Port, ...] = ()
@@ -155,16 +191,9 @@ class Block(nn.Module):
         """The output ports declared with ``feedthrough=True`` (the default)."""
         return {}
 
-    def update(
-        self,
-        before: TensorMap,
-        after: TensorMap,
-        inputs_before: TensorMap,
-        inputs_after: TensorMap,
-        t: Tensor,
-        dt: float,
-    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
-        """A discrete update after a step from ``t`` to ``t + dt``.
+    def update(self, step: Transition) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        """A discrete update after a step from ``step.t`` to ``step.t + step.dt``: pure, like
+        :meth:`derivative` (it returns new values, it assigns none).
 
         Returns the state ports it changes (new values) and the events it detected.
         """

@@ -24,7 +24,7 @@ import torch.fx.traceback as fx_traceback
 from tensordict import TensorDict
 from torch import Tensor, nn
 
-from .block import Block, Event, Port
+from .block import Block, Event, Port, Transition
 
 __all__ = ["Circuit", "WiringError", "PortRef", "parse_ref"]
 
@@ -495,9 +495,10 @@ class Circuit(nn.Module):
         events: dict[str, Event] = {}
         for b in self._update_blocks:
             with _Tagged(b):
-                new, ev = self.blocks[b].update(
+                step = Transition(
                     before[b], after[b], self.inputs_of(b, out0, yc0), self.inputs_of(b, out1, yc1), t, dt
                 )
+                new, ev = self.blocks[b].update(step)
             if new:
                 changed[b] = new
             for name, e in ev.items():

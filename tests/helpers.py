@@ -69,12 +69,12 @@ class CrossingCounter(Block):
     def state_output(self, state):
         return {"count": state["count"]}
 
-    def update(self, before, after, inputs_before, inputs_after, t, dt):
-        u0, u1 = inputs_before["u"][:, 0], inputs_after["u"][:, 0]
+    def update(self, step):
+        u0, u1 = step.inputs_before["u"][:, 0], step.inputs_after["u"][:, 0]
         hit = (u0 < 0) & (u1 >= 0)
         frac = -u0 / torch.where(hit, u1 - u0, torch.ones_like(u0))
-        count = after["count"] + hit[:, None].to(u0.dtype)
-        return {"count": count}, {"up": Event(hit, t + frac * dt, count)}
+        count = step.after["count"] + hit[:, None].to(u0.dtype)
+        return {"count": count}, {"up": Event(hit, step.t + frac * step.dt, count)}
 
 
 class Exploder(Block):

@@ -30,7 +30,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ..block import Block, Event, Port, TensorMap, check_positive, register_parameters
+from ..block import Block, Event, Port, TensorMap, Transition, check_positive, register_parameters
 from ._checks import check_choice, check_count
 from .constants import EPS_STABLE
 from .crossing import crossing_fraction
@@ -170,21 +170,14 @@ class VisitArchive(Block):
         state["visit_best"] = torch.full_like(state["visit_best"], EMPTY)
         return state
 
-    def update(
-        self,
-        before: TensorMap,
-        after: TensorMap,
-        inputs_before: TensorMap,
-        inputs_after: TensorMap,
-        t: Tensor,
-        dt: float,
-    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
-        mu0, mu1 = inputs_before["mu"], inputs_after["mu"]
+    def update(self, step: Transition) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        before = step.before
+        mu0, mu1 = step.inputs_before["mu"], step.inputs_after["mu"]
         eps = self.eps_stable
         stable0, stable1 = mu0 < eps, mu1 < eps
-        when = torch.as_tensor(t).reshape(-1, 1) + dt * crossing_fraction(mu0, mu1, eps)
+        when = torch.as_tensor(step.t).reshape(-1, 1) + step.dt * crossing_fraction(mu0, mu1, eps)
         entered, ended = ~stable0 & stable1, stable0 & ~stable1
-        e = inputs_after["E"]
+        e = step.inputs_after["E"]
         best = torch.where(
             entered, e, torch.where(stable1, torch.maximum(before["visit_best"], e), before["visit_best"])
         )
@@ -192,7 +185,7 @@ class VisitArchive(Block):
         # a visit's fitness and weights as they were at its last stable instant
         fitness = before["visit_best"]
         kept = ended & (when - before["visit_start"] >= self.min_visit)
-        new_f, new_m = insert_sorted(before["fitness"], before["members"], fitness, inputs_before["weights"], kept)
+        new_f, new_m = insert_sorted(before["fitness"], before["members"], fitness, step.inputs_before["weights"], kept)
         slot = (before["fitness"] >= fitness).to(fitness.dtype).sum(dim=-1, keepdim=True)
         new = {"fitness": new_f, "members": new_m, "visit_best": best, "visit_start": start}
         values = torch.cat([fitness, slot], dim=1)

@@ -48,7 +48,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ..block import Block, Event, Port, TensorMap, check_positive, heaviside, register_parameters
+from ..block import Block, Event, Port, TensorMap, Transition, check_positive, heaviside, register_parameters
 from ._checks import check_choice
 from .constants import EPS_STABLE, PERIOD, Z_STABLE
 from .crossing import crossing_fraction
@@ -216,19 +216,11 @@ class BifurcationController(Block):
             state["E_min"] = zeros.clone()
         return state
 
-    def update(
-        self,
-        before: TensorMap,
-        after: TensorMap,
-        inputs_before: TensorMap,
-        inputs_after: TensorMap,
-        t: Tensor,
-        dt: float,
-    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
-        mu0, mu1 = before["mu"][:, 0], after["mu"][:, 0]
+    def update(self, step: Transition) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        mu0, mu1 = step.before["mu"][:, 0], step.after["mu"][:, 0]
         eps = self.eps_stable.reshape(-1)
-        time = t + dt * crossing_fraction(mu0, mu1, eps)
-        values = torch.stack([after["E_d"][:, 0], inputs_after["E"][:, 0]], dim=1)
+        time = step.t + step.dt * crossing_fraction(mu0, mu1, eps)
+        values = torch.stack([step.after["E_d"][:, 0], step.inputs_after["E"][:, 0]], dim=1)
         stable0, stable1 = mu0 < eps, mu1 < eps
         events = {
             "enter": Event(mask=~stable0 & stable1, time=time, values=values),

@@ -35,7 +35,7 @@ import math
 import torch
 from torch import Tensor
 
-from ..block import Block, Port, TensorMap, check_positive, register_parameters
+from ..block import Block, Event, Port, TensorMap, Transition, check_positive, register_parameters
 from ._checks import check_count
 
 __all__ = ["OrnsteinUhlenbeck", "mix32", "normals", "uniforms"]
@@ -150,8 +150,8 @@ class OrnsteinUhlenbeck(Block):
     def state_output(self, state: TensorMap) -> dict[str, Tensor]:
         return {"noise": state["eta"]}
 
-    def update(self, before, after, inputs_before, inputs_after, t, dt):
-        if not math.isclose(dt, self.dt, rel_tol=1e-12):
-            raise ValueError(f"this noise block was built for dt = {self.dt!r} but is stepped with dt = {dt!r}")
-        step = after["step"] + 1
-        return {"step": step, "z": normals(after["key"], step, self.n)}, {}
+    def update(self, step: Transition) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        if not math.isclose(step.dt, self.dt, rel_tol=1e-12):
+            raise ValueError(f"this noise block was built for dt = {self.dt!r} but is stepped with dt = {step.dt!r}")
+        count = step.after["step"] + 1
+        return {"step": count, "z": normals(step.after["key"], count, self.n)}, {}

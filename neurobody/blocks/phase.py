@@ -36,7 +36,7 @@ import math
 import torch
 from torch import Tensor
 
-from ..block import Block, Event, Port, TensorMap, register_parameters
+from ..block import Block, Event, Port, TensorMap, Transition, register_parameters
 from ._checks import check_choice, check_count
 from .cpg import phase_angle, wrap_angle
 from .crossing import crossing_fraction
@@ -96,22 +96,15 @@ class PhaseMonitor(Block):
             state["x_prev"] = torch.full_like(state["last_cross"], -NEVER)
         return state
 
-    def update(
-        self,
-        before: TensorMap,
-        after: TensorMap,
-        inputs_before: TensorMap,
-        inputs_after: TensorMap,
-        t: Tensor,
-        dt: float,
-    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
+    def update(self, step: Transition) -> tuple[dict[str, Tensor], dict[str, Event]]:
         if self.definition == "maxima":
-            return self._maxima(before, inputs_before, inputs_after, t, dt)
-        theta0 = phase_angle(inputs_before["x"], inputs_before["y"], self.offset)
-        theta1 = phase_angle(inputs_after["x"], inputs_after["y"], self.offset)
+            return self._maxima(step)
+        before, in0, in1 = step.before, step.inputs_before, step.inputs_after
+        theta0 = phase_angle(in0["x"], in0["y"], self.offset)
+        theta1 = phase_angle(in1["x"], in1["y"], self.offset)
         crossed = (theta0 < 0) & (theta1 >= 0) & (theta1 - theta0 < math.pi)
         frac = crossing_fraction(theta0, theta1, 0.0)
-        t_cross = torch.as_tensor(t).reshape(-1, 1) + dt * frac
+        t_cross = torch.as_tensor(step.t).reshape(-1, 1) + step.dt * frac
         last_cross = torch.where(crossed, t_cross, before["last_cross"])
         first = crossed[:, :1]
         t_first = t_cross[:, :1]
@@ -129,17 +122,16 @@ class PhaseMonitor(Block):
         new = {"phi": phi, "valid": valid, "last_cross": last_cross, "period": period}
         return new, {"phase": Event(mask=ok[:, 0], time=t_first[:, 0], values=phi)}
 
-    def _maxima(
-        self, before: TensorMap, inputs_before: TensorMap, inputs_after: TensorMap, t: Tensor, dt: float
-    ) -> tuple[dict[str, Tensor], dict[str, Event]]:
+    def _maxima(self, step: Transition) -> tuple[dict[str, Tensor], dict[str, Event]]:
         """The ``"maxima"`` definition (module docstring): ``x`` at the step's start is a maximum
         when it rose into it and falls out of it."""
-        x_prev, x0, x1 = before["x_prev"], inputs_before["x"], inputs_after["x"]
+        before = step.before
+        x_prev, x0, x1 = before["x_prev"], step.inputs_before["x"], step.inputs_after["x"]
         rise, fall = x0 - x_prev, x1 - x0
         peak = (rise >= 0) & (fall < 0)
         # the vertex of the parabola through the three samples, within half a step of the middle one
-        offset = dt * (rise + fall) / (2 * torch.where(peak, rise - fall, 1.0))
-        t_peak = torch.as_tensor(t).reshape(-1, 1) + offset
+        offset = step.dt * (rise + fall) / (2 * torch.where(peak, rise - fall, 1.0))
+        t_peak = torch.as_tensor(step.t).reshape(-1, 1) + offset
         last = torch.where(peak, t_peak, before["last_cross"])
         prev = torch.where(peak, before["last_cross"], before["prev_cross"])
         oldest = last.amin(dim=1, keepdim=True)

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from bodies.massspring import MassSpring
-from neurobody import Circuit, Simulator
+from neurobody import Circuit, Simulator, Transition
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.architectures.paper import AUTHORS_EPS_STABLE, AUTHORS_READINGS, PRESETS
 from neurobody.blocks import PERIOD, AlphaMotorNeuron, BifurcationController, PhaseMonitor, ReflexPlasticity
@@ -138,7 +138,9 @@ def test_phases_at_maxima_of_sinusoids():
     times, values = [], []
     for k in range(int(4 * period / dt)):
         t = k * dt
-        new, events = monitor.update(state, state, {"x": x(t)}, {"x": x(t + dt)}, torch.tensor(t, dtype=F64), dt)
+        new, events = monitor.update(
+            Transition(state, state, {"x": x(t)}, {"x": x(t + dt)}, torch.tensor(t, dtype=F64), dt)
+        )
         state = {**state, **new}
         if bool(events["phase"].mask[0]):
             times.append(float(events["phase"].time[0]))

@@ -9,6 +9,7 @@ import math
 import pytest
 import torch
 
+from neurobody import Transition
 from neurobody.blocks import ReflexPlasticity, VisitArchive, fitness_weights, migrate
 from neurobody.blocks.archive import EMPTY, insert_sorted
 
@@ -24,7 +25,7 @@ def step(archive: VisitArchive, state: dict, mu: tuple[float, float], e: float, 
     """One discrete update from ``mu[0]`` to ``mu[1]`` with E and the weights given."""
     before = {"mu": torch.tensor([[mu[0]]], dtype=torch.float64), "E": torch.tensor([[e]]), "weights": weights(w)}
     after = {**before, "mu": torch.tensor([[mu[1]]], dtype=torch.float64)}
-    new, events = archive.update(state, state, before, after, torch.tensor([t]), 0.01)
+    new, events = archive.update(Transition(state, state, before, after, torch.tensor([t]), 0.01))
     return {**state, **new}, events["archived"]
 
 

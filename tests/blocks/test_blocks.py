@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from neurobody import Block, Circuit, Port, rk4_step
+from neurobody import Block, Circuit, Port, Transition, rk4_step
 from neurobody.block import register_parameters
 from neurobody.blocks import (
     CPG,
@@ -287,7 +287,7 @@ def test_bifurcation_initial_state_and_events():
     e_d1 = torch.tensor([[0.6], [0.7], [0.8], [0.9]], dtype=F64)
     e1 = torch.tensor([[1.0], [1.1], [1.2], [1.3]], dtype=F64)
     new, events = ctrl.update(
-        {"mu": mu0, "E_d": e_d1}, {"mu": mu1, "E_d": e_d1}, {"E": e1}, {"E": e1}, torch.tensor(10.0), 0.1
+        Transition({"mu": mu0, "E_d": e_d1}, {"mu": mu1, "E_d": e_d1}, {"E": e1}, {"E": e1}, torch.tensor(10.0), 0.1)
     )
     assert new == {}
     assert events["enter"].mask.tolist() == [True, False, False, False]
@@ -491,7 +491,7 @@ def test_phase_monitor_on_uniform_rotation(definition):
     steps = round(2.5 * period / dt)
     for k in range(steps):
         t = torch.tensor(k * dt, dtype=F64)
-        new, events = monitor.update(state, state, oscillators(t), oscillators(t + dt), t, dt)
+        new, events = monitor.update(Transition(state, state, oscillators(t), oscillators(t + dt), t, dt))
         state = {**state, **new}
         fired.append(events["phase"])
     expected_phi = wrap(start[:, 1:].numpy() - start[:, :1].numpy())

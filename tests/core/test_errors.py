@@ -48,6 +48,18 @@ class Misshapen(Block):
         return {"s": torch.zeros(batch, 3 if self.fault == "initial" else 2, dtype=dtype, device=device)}
 
 
+def _former_update() -> type[Block]:
+    """A block class overriding ``update`` with the signature it had before :class:`Transition`."""
+
+    class OldStyle(Block):
+        has_update = True
+
+        def update(self, before, after, inputs_before, inputs_after, t, dt):
+            return {}, {}
+
+    return OldStyle
+
+
 def _osc(**kw) -> Circuit:
     return Circuit({"osc": Oscillator(**kw)}, constants={"osc.f": 0.0})
 
@@ -151,6 +163,12 @@ BAD_INPUT = {
         lambda: Circuit({"m": Misshapen("initial")}).initial_state(2),
         ValueError,
         r"state m\.s has shape \(2, 3\), expected \(2, 2\)",
+    ),
+    "update of the former signature": (
+        _former_update,
+        TypeError,
+        r"OldStyle\.update\(self, before, after, inputs_before, inputs_after, t, dt\) must be"
+        r" update\(self, step: Transition\)",
     ),
     "record key unknown": (lambda: _sim(record=["osc.z"]), KeyError, r"block 'osc' has no state or output 'z'"),
     # parameters

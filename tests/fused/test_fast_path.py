@@ -155,10 +155,10 @@ class Ticker(Block):
     def state_output(self, state):
         return {"n": state["n"]}
 
-    def update(self, before, after, inputs_before, inputs_after, t, dt):
-        n = before["n"] + 1
+    def update(self, step):
+        n = step.before["n"] + 1
         tick = torch.remainder(n, self.period)[:, 0] == 0
-        return {"n": n}, {"tick": Event(tick, (t + dt).expand(n.shape[0]), n)}
+        return {"n": n}, {"tick": Event(tick, (step.t + step.dt).expand(n.shape[0]), n)}
 
 
 @pytest.mark.parametrize("slots, chunk", [(5, 5), (2, 5), (10, 30), (9, 30)])
