@@ -62,6 +62,7 @@ def test_a_ray_without_its_loopback_switch_is_refused(monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # with tests/experiments/test_ray_cluster.py: one Ray at a time
 @pytest.mark.skipif(not ray_available(), reason="Ray is not installed (the ray extra)")
 def test_a_sweep_on_local_ray_equals_the_sweep_in_one_process_and_listens_on_loopback_only(tmp_path):
     ray_workers = Workers("ray", num_cpus=2)

@@ -28,7 +28,12 @@ from neurobody.experiments.sweep import sweep
 from neurobody.recording import read_meta
 from tests.helpers import ROOT, TINY, is_loopback, listening_sockets
 
-pytestmark = [pytest.mark.slow, pytest.mark.skipif(not ray_available(), reason="Ray is not installed")]
+#: the "ray" group: on one pytest-xdist worker, one test after another, never beside another Ray
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.xdist_group("ray"),
+    pytest.mark.skipif(not ray_available(), reason="Ray is not installed"),
+]
 
 #: the command line of TINY (tests/experiments/test_parallel.py)
 SWEEP = [

@@ -21,6 +21,8 @@ from tests.helpers import CrossingCounter, Oscillator
 pytestmark = [
     pytest.mark.skipif(compiler() is None, reason="the fused step needs a C++ compiler"),
     pytest.mark.filterwarnings("error:.*; stepping compiled instead"),
+    # on one pytest-xdist worker, one test after another: the systems run ``alone`` once
+    pytest.mark.xdist_group("lanes"),
 ]
 
 PHASES = torch.linspace(-3, 3, 27, dtype=torch.float64).reshape(9, 3)
