@@ -73,12 +73,25 @@ def test_seeded_golden_trajectory():
 
 @pytest.mark.slow
 def test_batch_equals_single_runs():
+    """Each system of a batch (learning off in the first) runs as it runs alone: its records, its
+    final state and its phase events. In the 40 s every system explores (mu rises to 0.7-1), two
+    settle again, and CPG 1 crosses its phase reference four times or more."""
     config = PaperConfig(learning=torch.tensor([0.0, 1.0, 1.0]), dt=0.02)
-    batch = paper_run(config, PHASES, 100.0)
+    batch = paper_run(config, PHASES, 40.0)
+    mu = batch.records["controller", "mu"][:, :, 0]
+    assert (mu.max(dim=1).values > 0.7).all() and (mu[:2, -1] < 0.3).all()
     for i in range(len(PHASES)):
-        single = paper_run(config.with_(learning=float(config.learning[i])), PHASES[i : i + 1], 100.0)
+        single = paper_run(config.with_(learning=float(config.learning[i])), PHASES[i : i + 1], 40.0)
         for key in ("performance", "E"), ("controller", "mu"), ("body", "pos"):
             torch.testing.assert_close(batch.records[key][i : i + 1], single.records[key], rtol=0, atol=1e-10)
+        for key in single.state.keys(True, True):
+            torch.testing.assert_close(batch.state[key][i : i + 1], single.state[key], rtol=0, atol=1e-10, msg=str(key))
+        mine, alone = batch.events["phase.phase"].of(i), single.events["phase.phase"]
+        assert len(alone.time) >= 4 and len(mine.time) == len(alone.time)
+        for field in ("time", "values"):
+            torch.testing.assert_close(
+                torch.as_tensor(getattr(mine, field)), torch.as_tensor(getattr(alone, field)), rtol=0, atol=1e-10
+            )
 
 
 def test_float32_agrees_with_float64_over_a_short_horizon():
