@@ -32,10 +32,10 @@ import json
 import logging
 import math
 import time
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 
@@ -56,12 +56,14 @@ from .results import Result, strict_json, unsaved
 from .runs import DEFAULT_STEPPING, Stepping, run_batch
 
 logger = logging.getLogger(__name__)
+T = TypeVar("T")
 
 __all__ = [
     "BATCHED",
     "CONFIGURATIONS",
     "UNUSED_WITH_MU_HELD",
     "WANDERING_STEP",
+    "SweepJob",
     "SweepLandscape",
     "SweepResult",
     "SweepSettings",
@@ -273,18 +275,29 @@ def _wander_statistics(settings: SweepSettings, run: Run, eps_stable: float) -> 
     }
 
 
-def _landscape_batch(
-    i: int,
-    units: list[list[str]],
-    held: dict[str, PaperConfig],
-    settings: SweepSettings,
-    out: Path,
-    stepping: Stepping,
-) -> tuple[dict, dict, dict]:
-    """Stages 1-2 of one batch (``held``: the configurations as runs with mu held see them):
-    one run in ``out / "runs" / f"landscape_{i}"`` holding, per unit, the grid's systems (mu = 0)
-    then the wander runs. Returns the results and landscapes per name and the batch's description."""
-    s = settings
+@dataclass(frozen=True)
+class SweepJob:
+    """What every stage of a sweep works from: the settings, the configurations by name, the
+    study's folder (runs in ``out / "runs"``), the neural stepping and the workers whose tasks run
+    the batches (plain data: it travels to each task)."""
+
+    settings: SweepSettings
+    configs: dict[str, PaperConfig]
+    out: Path
+    stepping: Stepping = DEFAULT_STEPPING
+    workers: Workers = LOCAL
+
+    def each_batch(self, stage: Callable[[SweepJob, int, list[list[str]]], T]) -> list[T]:
+        """``stage(self, i, units)`` for every batch ``i`` of :func:`batches` of the
+        configurations, each a task of the workers, in order."""
+        return map_batches(stage, [(self, i, units) for i, units in enumerate(batches(self.configs))], self.workers)
+
+
+def _landscape_batch(job: SweepJob, i: int, units: list[list[str]]) -> tuple[dict, dict, dict]:
+    """Stages 1-2 of one batch (``job.configs``: as runs with mu held see them): one run in
+    ``out / "runs" / f"landscape_{i}"`` holding, per unit, the grid's systems (mu = 0) then the
+    wander runs. Returns the results and landscapes per name and the batch's description."""
+    s, held = job.settings, job.configs
     # the grid, and one run from the in-phase point (up to the grid's deviation) that tells if it is stable
     grid_phases = torch.cat([phase_grid(s.grid, s.xi, s.seed), phase_grid(1, s.xi, s.seed + 2)])
     wander_phases = random_phases(s.wander_runs, s.seed + 1)
@@ -296,10 +309,10 @@ def _landscape_batch(
     config = batch_config([held[u[0]] for u in units], per_unit, fixed_mu=mu.repeat(len(units)), learning=0.0)
     phases = torch.cat([grid_phases, wander_phases]).repeat(len(units), 1)
     circuit = massspring_circuit(config, initial_phase=phases)
-    sim = Simulator(circuit, s.dt, record=["body.com_pos"], every=s.every, **stepping.options())
+    sim = Simulator(circuit, s.dt, record=["body.com_pos"], every=s.every, **job.stepping.options())
     logger.info(f"landscape batch {i}: {', '.join('='.join(u) for u in units)} ({len(phases)} systems)")
     start = time.perf_counter()
-    folder, label = Path(out) / "runs" / f"landscape_{i}", f"landscape {units}"
+    folder, label = Path(job.out) / "runs" / f"landscape_{i}", f"landscape {units}"
     # always reused or resumed where found: the folder holds only this batch's run, and a task
     # run again (its worker died, its node was lost, the driver was killed) finishes its first attempt
     run, how = run_batch(sim, circuit.initial_state(len(phases)), duration, folder, label)
@@ -327,24 +340,17 @@ def _landscape_batch(
     return results, described, landscapes
 
 
-def landscapes_and_wander(
-    settings: SweepSettings,
-    configs: dict[str, PaperConfig],
-    out: Path,
-    stepping: Stepping = DEFAULT_STEPPING,
-    workers: Workers = LOCAL,
-) -> tuple[dict, list, dict[str, tuple[Landscape, Landscape]]]:
+def landscapes_and_wander(job: SweepJob) -> tuple[dict, list, dict[str, tuple[Landscape, Landscape]]]:
     """The basic landscape and the wander at mu = ``wander_mu`` of every configuration: per batch
-    one run (saved in ``out / "runs"``, a task of ``workers``) holding, per unit, the grid's
+    one run (saved in ``out / "runs"``, a task of the workers) holding, per unit, the grid's
     systems (mu = 0) then the wander runs. A complete run of a batch already there is reused, an
     incomplete one finished (:func:`~neurobody.experiments.runs.run_batch`).
 
     Returns the results per configuration name, a description of each batch, and the grid's and
     the wander runs' landscapes per name."""
-    held = {n: with_mu_held(c) for n, c in configs.items()}
-    calls = [(i, units, held, settings, out, stepping) for i, units in enumerate(batches(held))]
+    held = replace(job, configs={n: with_mu_held(c) for n, c in job.configs.items()})
     results, described, landscapes = {}, [], {}
-    for r, d, lands in map_batches(_landscape_batch, calls, workers):
+    for r, d, lands in held.each_batch(_landscape_batch):
         results.update(r)
         described.append(d)
         landscapes.update(lands)
@@ -352,26 +358,19 @@ def landscapes_and_wander(
 
 
 # -- stage 3 ----------------------------------------------------------------------------------------
-def _exploration_batch(
-    i: int,
-    units: list[list[str]],
-    configs: dict[str, PaperConfig],
-    settings: SweepSettings,
-    out: Path,
-    stepping: Stepping,
-) -> tuple[dict, dict]:
+def _exploration_batch(job: SweepJob, i: int, units: list[list[str]]) -> tuple[dict, dict]:
     """Stage 3 of one batch: one exploration run in ``out / "runs" / f"explore_{i}" / "run"``, one
     block of systems per unit. Returns the results per name and the batch's description."""
-    s = settings
+    s, configs = job.settings, job.configs
     ex = ExplorationSettings(
         periods=s.explore_periods, seeds=s.explore_seeds, seed=s.seed, every=s.explore_every, figure8=False
     )
     per_unit = 2 * ex.seeds
     config = batch_config([configs[u[0]] for u in units], per_unit)
     logger.info(f"exploration batch {i}: {', '.join('='.join(u) for u in units)} ({per_unit * len(units)} systems)")
-    folder = Path(out) / "runs" / f"explore_{i}" / "run"
+    folder = Path(job.out) / "runs" / f"explore_{i}" / "run"
     # resume=True whatever the sweep's: a task run again finishes what its first attempt saved
-    run, timing = explore(config, ex, folder, stepping, copies=len(units), resume=True, label=f"explore {units}")
+    run, timing = explore(config, ex, folder, job.stepping, copies=len(units), resume=True, label=f"explore {units}")
     results = {}
     for u, names in enumerate(units):
         unit = configs[names[0]]
@@ -390,20 +389,13 @@ def _exploration_batch(
     return results, {"stage": "explore", "units": units, **timing}
 
 
-def explorations(
-    settings: SweepSettings,
-    configs: dict[str, PaperConfig],
-    out: Path,
-    stepping: Stepping = DEFAULT_STEPPING,
-    workers: Workers = LOCAL,
-) -> tuple[dict, list]:
+def explorations(job: SweepJob) -> tuple[dict, list]:
     """A short exploration of the basic and the learning system for every configuration
     (:func:`~neurobody.experiments.exploration.explore`, one run per batch saved in
-    ``out / "runs"``, a task of ``workers``), with its statistics and claims (d) and (e).
+    ``out / "runs"``, a task of the workers), with its statistics and claims (d) and (e).
     Returns the results per name and the batches."""
-    calls = [(i, units, configs, settings, out, stepping) for i, units in enumerate(batches(configs))]
     results, described = {}, []
-    for r, d in map_batches(_exploration_batch, calls, workers):
+    for r, d in job.each_batch(_exploration_batch):
         results.update(r)
         described.append(d)
     return results, described
@@ -422,13 +414,14 @@ def sweep(
     node lost) or a sweep run again in its folder (``resume``, recorded in the settings: its
     driver was killed) recomputes no finished batch."""
     configs = {name: CONFIGURATIONS[name][1].with_(dt=settings.dt) for name in settings.names}
+    job = SweepJob(settings, configs, out, stepping, workers)
     start = time.perf_counter()
-    results, described, landscapes = landscapes_and_wander(settings, configs, out, stepping, workers)
+    results, described, landscapes = landscapes_and_wander(job)
     if settings.lock:
         for name, config in configs.items():
             results[name] = {**results[name], "lock": lock_of(settings, config, stepping)}
     if settings.explore:
-        explored, more = explorations(settings, configs, out, stepping, workers)
+        explored, more = explorations(job)
         described += more
         for name in configs:
             results[name] = {**results[name], "explore": explored[name]}

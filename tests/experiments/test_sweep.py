@@ -14,6 +14,7 @@ import torch
 from neurobody.experiments.runs import Stepping
 from neurobody.experiments.sweep import (
     CONFIGURATIONS,
+    SweepJob,
     SweepResult,
     SweepSettings,
     batch_config,
@@ -98,10 +99,12 @@ def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
         names=("prestretch_3",), grid=2, revolutions=4, wander_runs=2, wander_after=1, late=2, dt=0.05
     )
     solo, _, _ = landscapes_and_wander(
-        alone,
-        {"prestretch_3": CONFIGURATIONS["prestretch_3"][1].with_(dt=0.05)},
-        tmp_path / "alone",
-        Stepping(mode="eager", progress=False),
+        SweepJob(
+            alone,
+            {"prestretch_3": CONFIGURATIONS["prestretch_3"][1].with_(dt=0.05)},
+            tmp_path / "alone",
+            Stepping(mode="eager", progress=False),
+        )
     )
     torch.testing.assert_close(
         torch.tensor(solo["prestretch_3"]["landscape"]["final_points"]),
