@@ -39,7 +39,7 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -158,18 +158,10 @@ class ZooStudy(Result):
 
 
 def _robot_settings(s: ZooSettings) -> RobotSettings:
-    return RobotSettings(
-        seeds=s.seeds,
-        duration=s.duration,
-        seed=s.seed,
-        checkpoint=s.checkpoint,
-        speed_scale=1.0,
-        window=s.window,
-        video_size=s.video_size,
-        frame_every=s.frame_every,
-        video=s.video,
-        stepping=s.stepping,
-    )
+    """The exploration arm's settings: the zoo's value of every field the two settings share (the
+    sizes, the replay, the video, the stepping), E in m/s; the others keep RobotSettings' defaults."""
+    shared = {f.name for f in fields(RobotSettings)} & {f.name for f in fields(ZooSettings)}
+    return RobotSettings(**{name: getattr(s, name) for name in shared}, speed_scale=1.0)
 
 
 def held_run(robot: Robot, phases: torch.Tensor, duration: float, settings: RobotSettings) -> dict[str, np.ndarray]:
