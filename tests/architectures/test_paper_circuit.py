@@ -24,6 +24,7 @@ def paper_run(config: PaperConfig, phases: torch.Tensor, duration: float, dtype=
     return sim.run(circuit.initial_state(len(phases), dtype=dtype), duration, progress=False)
 
 
+@pytest.mark.slow
 def test_looped_stepping_equals_unrolled_stepping():
     """The paper's circuit stepped in a while_loop (the fast path of long runs) gives the same
     records, state and phase events, bit for bit, as unrolled chunks of the same length."""
@@ -38,6 +39,7 @@ def test_looped_stepping_equals_unrolled_stepping():
         assert torch.equal(torch.as_tensor(getattr(phase[0], field)), torch.as_tensor(getattr(phase[1], field)))
 
 
+@pytest.mark.slow
 def test_matches_the_independent_numba_loop():
     ref = pytest.importorskip("benchmarks.numba_paper")
     config = PaperConfig()
@@ -63,6 +65,7 @@ def golden_values(run) -> dict:
     }
 
 
+@pytest.mark.slow
 def test_seeded_golden_trajectory():
     """A short run pinned to a stored trajectory (regenerate: ``python tests/architectures/make_golden.py``)."""
     run = paper_run(PaperConfig(), PHASES, 30.0)
@@ -103,14 +106,17 @@ def test_float32_agrees_with_float64_over_a_short_horizon():
     torch.testing.assert_close(r32.records["body", "pos"].double(), r64.records["body", "pos"], rtol=0, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_printed_model_leaves_the_mass_at_rest():
+    """Over 10 s, more than a CPG period (8.1 s): every phase of the muscles' drive."""
     config = PaperConfig.printed(dt=0.01)
-    run = paper_run(config, PHASES, 20.0)
+    run = paper_run(config, PHASES, 10.0)
     assert float(run.records["body", "pos"].abs().max()) < 1e-12
     # ...while the working geometry moves it
-    assert float(paper_run(PaperConfig(), PHASES, 20.0).records["body", "pos"].abs().max()) > 0.05
+    assert float(paper_run(PaperConfig(), PHASES, 10.0).records["body", "pos"].abs().max()) > 0.05
 
 
+@pytest.mark.slow
 def test_holding_the_pattern_disconnects_the_cpgs_sensory_input():
     config = PaperConfig(hold_pattern=True, fixed_mu=0.0)
     circuit = massspring_circuit(config, initial_phase=PHASES)
@@ -123,11 +129,14 @@ def test_holding_the_pattern_disconnects_the_cpgs_sensory_input():
     torch.testing.assert_close(last, PHASES[0, 1:], atol=1e-3, rtol=0)
 
 
+@pytest.mark.slow
 def test_learning_off_keeps_the_weights():
+    """10 s: past the phase monitor's first crossing (8.3 s); the learning system's weights have
+    moved by about 1 after 5 s."""
     config = PaperConfig(learning=torch.tensor([0.0, 1.0]), fixed_mu=0.0)
     circuit = massspring_circuit(config, initial_phase=PHASES[:2])
     state = circuit.initial_state(2)
-    run = Simulator(circuit, dt=config.dt).run(state, 30.0, progress=False)
+    run = Simulator(circuit, dt=config.dt).run(state, 10.0, progress=False)
     assert torch.equal(run.state["plasticity", "w"][0], state["plasticity", "w"][0])
     assert not torch.equal(run.state["plasticity", "w"][1], state["plasticity", "w"][1])
 
