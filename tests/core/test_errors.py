@@ -60,6 +60,11 @@ def _former_update() -> type[Block]:
     return OldStyle
 
 
+def _misshapen(fault: str):
+    """A circuit of one :class:`Misshapen` block, started (where the circuit checks the shapes)."""
+    return lambda: Circuit({"m": Misshapen(fault)}).initial_state(2)
+
+
 def _osc(**kw) -> Circuit:
     return Circuit({"osc": Oscillator(**kw)}, constants={"osc.f": 0.0})
 
@@ -145,22 +150,22 @@ BAD_INPUT = {
     # shapes a block computes
     "port of empty shape": (lambda: Port("x", ()), ValueError, r"port 'x': shape \(\) must be non-empty and positive"),
     "output of the wrong shape": (
-        lambda: Circuit({"m": Misshapen("output")}).initial_state(2),
+        _misshapen("output"),
         ValueError,
         r"output m\.y has shape \(2, 1\), declared \(2, 2\)",
     ),
     "derivative of the wrong shape": (
-        lambda: Circuit({"m": Misshapen("derivative")}).initial_state(2),
+        _misshapen("derivative"),
         ValueError,
         r"derivative of m\.s has shape \(2, 1\), declared \(2, 2\)",
     ),
     "derivative missing": (
-        lambda: Circuit({"m": Misshapen("no derivative")}).initial_state(2),
+        _misshapen("no derivative"),
         ValueError,
         r"block 'm' gave no derivative for its state 's'",
     ),
     "initial state of the wrong shape": (
-        lambda: Circuit({"m": Misshapen("initial")}).initial_state(2),
+        _misshapen("initial"),
         ValueError,
         r"state m\.s has shape \(2, 3\), expected \(2, 2\)",
     ),
