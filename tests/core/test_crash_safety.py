@@ -71,6 +71,7 @@ def _writes_of_a_run(tmp_path: Path) -> int:
     return calls[0]
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_writes_loses_at_most_a_checkpoint_and_resumes_exactly(whole, tmp_path):
     """Writes 1 and 2 (sample 0, the first meta) come before the folder is a run: a kill in the
     middle of write 2 leaves a folder that says it is not a run yet (no meta.json)."""
@@ -86,6 +87,7 @@ def test_sigkill_at_random_writes_loses_at_most_a_checkpoint_and_resumes_exactly
         _resume_and_compare(tmp_path / f"kill{k}", whole)
 
 
+@pytest.mark.slow
 def test_sigkill_from_outside_at_a_given_step(tmp_path):
     """The parent kills the child at whatever instruction it is at once its meta reports step
     ``target``: a long run, so that the kill lands well before its end even on a busy machine."""
@@ -160,6 +162,7 @@ def test_a_cut_records_file_is_named(whole, tmp_path):
         Run.load(folder)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot, fused", [("swimmer", True), ("quadruped", False)])
 def test_a_robot_run_killed_at_random_resumes_bit_for_bit(robot, fused, tmp_path):
     """A co-simulated robot (ROBOT_BATCH copies; the swimmer with MuJoCo inside the fused loop,
@@ -186,6 +189,7 @@ def test_a_robot_run_killed_at_random_resumes_bit_for_bit(robot, fused, tmp_path
         np.testing.assert_array_equal(sim.body.get_state(), whole.body_state.numpy())
 
 
+@pytest.mark.slow
 def test_a_killed_robot_exploration_goes_on_where_it_stopped(tmp_path):
     """The robot recipes' exploration (in segments, each its own run folder, as ``--resume RUN``
     finds them): killed with SIGKILL at a random write and called again on its folder, it gives

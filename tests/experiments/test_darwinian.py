@@ -66,6 +66,7 @@ def test_metrics_per_system_pool_an_islands_bodies_in_body_time():
     assert never["reach_s"] == 100.0 and never["reached"] == 0.0
 
 
+@pytest.mark.slow
 def test_tiny_massspring_study_compares_every_arm_with_the_single_lineage():
     study = darwinian_study(DarwinianSettings(**{**TINY.__dict__, "stepping": "eager"}))
     assert set(study.comparison) == {"archive", "islands", "isolated"}
@@ -78,6 +79,7 @@ def test_tiny_massspring_study_compares_every_arm_with_the_single_lineage():
         DarwinianSettings(arms=("single", "cma_es"))
 
 
+@pytest.mark.slow
 def test_tiny_quadruped_study_runs_the_island_model_on_mujoco_bodies():
     # eager: the fused co-simulation with an archive takes minutes to compile (docs/beyond_paper_darwinian.md)
     settings = DarwinianSettings(

@@ -52,6 +52,7 @@ def test_level_zero_is_the_noiseless_run_bit_for_bit():
         assert torch.equal(ev.values, noisy.events[name].values), name
 
 
+@pytest.mark.slow
 def test_a_tiny_study_writes_its_tables_and_figure(tmp_path):
     settings = NoiseSettings(
         levels=(0.0, 0.5), periods=3.5, seeds=2, seed_sets=(0, 1), every=50, wave_grid=2, wave_revolutions=2.0

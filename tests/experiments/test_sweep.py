@@ -54,6 +54,7 @@ def test_unknown_configuration_is_refused(sweep):
         SweepSettings(names=("default", "nonsense"))
 
 
+@pytest.mark.slow
 def test_tiny_sweep_writes_its_summary_and_table(sweep, tmp_path):
     out = tmp_path / "sweep"
     names = ["default", "prestretch_3", "ed_printed"]

@@ -92,6 +92,7 @@ def test_the_co_simulation_falls_back_down_to_eager(no_fusion, no_inductor):
     assert_runs_close(runs[1], runs[0], atol=0)
 
 
+@pytest.mark.slow
 def test_a_circuit_without_discrete_state_compiles_in_a_loop():
     """The compiled loop once refused a circuit whose discrete state is empty (returned as it
     came, an alias that torch.while_loop rejects). Compiling leaves torch's dynamo settings as

@@ -29,6 +29,7 @@ def _is_png(path: Path) -> bool:
     return path.stat().st_size > 1000 and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_path):
     explore = recipe("massspring_explore")
     summary = explore.main(["--out", str(tmp_path / "ex"), "--quick"] + STEPPING)
@@ -89,6 +90,7 @@ def test_exploration_recipe_writes_figures_6_to_9_and_its_claims(recipe, tmp_pat
     )
 
 
+@pytest.mark.slow
 def test_landscape_recipe_measures_lyapunov_exponents_against_mu(recipe, tmp_path):
     landscape = recipe("massspring_landscape")
     tiny = ["--grid", "2", "--revolutions", "3", "--mu", "0,1", "--fig3-runs", "1", "--fig3-revolutions", "3"]
