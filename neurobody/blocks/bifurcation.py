@@ -217,6 +217,8 @@ class BifurcationController(Block):
         return state
 
     def update(self, step: Transition) -> tuple[dict[str, Tensor], dict[str, Event]]:
+        """The events ``enter`` and ``exit`` where ``mu`` crosses eq (8)'s threshold ``eps`` in
+        the step, at the linearly interpolated time, with ``(E_d, E)`` after it; no state changes."""
         mu0, mu1 = step.before["mu"][:, 0], step.after["mu"][:, 0]
         eps = self.eps_stable.reshape(-1)
         time = step.t + step.dt * crossing_fraction(mu0, mu1, eps)
