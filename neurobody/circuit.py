@@ -94,11 +94,6 @@ def _join(parts: list[Tensor], batch: int, dtype, device) -> Tensor:
     return torch.cat([p.t() for p in parts], dim=0)
 
 
-def _split(flat: Tensor, sizes: list[int]) -> list[Tensor]:
-    """``[B, size]`` views of a flat tensor ``[D, B]``."""
-    return [q.t() for q in flat.split(sizes, dim=0)]
-
-
 @dataclass(frozen=True)
 class _Slot:
     block: str
@@ -347,12 +342,16 @@ class Circuit(nn.Module):
     def pack(self, state: TensorDict) -> tuple[Tensor, Tensor]:
         """The flat ``(yc, yd)`` tensors of a state TensorDict."""
         batch = int(state.batch_size[0])
-        self._check_state_shapes({b: state.get(b, {}) for b in self.blocks}, batch)
-        return self._pack_views(state, batch, self._dtype_of(state), state.device)
-
-    @staticmethod
-    def _dtype_of(state: TensorDict) -> torch.dtype:
-        return next(iter(state.values(include_nested=True, leaves_only=True))).dtype
+        # the leaves in one pass: a TensorDict's lookups cost microseconds each
+        leaves = list(state.items(include_nested=True, leaves_only=True))
+        if not leaves:
+            raise ValueError("the state is empty: a circuit with no state port has nothing to integrate")
+        blocks: dict[str, dict[str, Tensor]] = {b: {} for b in self.blocks}
+        for key, value in leaves:
+            if isinstance(key, tuple) and len(key) == 2 and key[0] in blocks:
+                blocks[key[0]][key[1]] = value
+        self._check_state_shapes(blocks, batch)
+        return self._pack_views(blocks, batch, leaves[0][1].dtype, state.device)
 
     def _pack_views(self, state, batch: int, dtype, device) -> tuple[Tensor, Tensor]:
         def cat(slots: list[_Slot]) -> Tensor:
@@ -368,16 +367,20 @@ class Circuit(nn.Module):
         batch = batch_of(yc)
         for slots, y in ((self._cont, yc), (self._disc, yd)):
             if slots:
-                for s, part in zip(slots, _split(y, [s.size for s in slots]), strict=True):
-                    views[s.block][s.port] = part.view(batch, *s.shape)
+                # columns of the transposed tensor: one view op per port (it runs at every RK4 stage)
+                rows = y.t()
+                for s in slots:
+                    part = rows[:, s.offset] if not s.shape else rows[:, s.offset : s.offset + s.size]
+                    views[s.block][s.port] = part if len(s.shape) < 2 else part.view(batch, *s.shape)
         return views
 
     def to_tensordict(self, yc: Tensor, yd: Tensor) -> TensorDict:
-        """The state TensorDict (a copy) of flat tensors."""
+        """The state TensorDict (a copy) of flat tensors: its leaves are views of one copy of each."""
         batch = batch_of(yc)
-        views = self.unpack(yc, yd)
+        views = self.unpack(yc.clone(), yd.clone())
+        # nested plain dicts: the TensorDict builds (and checks) the blocks' TensorDicts once
         return TensorDict(
-            {b: TensorDict({k: v.clone() for k, v in s.items()}, batch_size=[batch]) for b, s in views.items() if s},
+            {b: s for b, s in views.items() if s},
             batch_size=[batch],
             device=yc.device,
         )

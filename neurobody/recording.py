@@ -429,13 +429,15 @@ class Recorder:
         self._event_rows: dict[str, list[np.ndarray]] = {name: [] for name in event_widths}
         self._rows = dict.fromkeys(event_widths, 0)
         self._chunks: list[dict] = []
+        # in memory, zeros to fill; on disk, expanded zeros whose shapes and dtypes memmap_like reads
+        zeros = torch.zeros if self.path is None else lambda shape, dtype: torch.zeros((), dtype=dtype).expand(shape)
         template = TensorDict(
-            {key: torch.zeros((), dtype=dtype).expand(batch, n_samples, *shape) for key, shape in shapes.items()},
+            {key: zeros((batch, n_samples, *shape), dtype=dtype) for key, shape in shapes.items()}
+            | {"time": zeros((batch, n_samples), dtype=torch.float64)},
             batch_size=[batch, n_samples],
         )
-        template["time"] = torch.zeros((), dtype=torch.float64).expand(batch, n_samples)
         if self.path is None:
-            self.records = template.apply(lambda x: x.clone())
+            self.records = template
             return
         if self.path.exists() and any(self.path.iterdir()):
             raise FileExistsError(

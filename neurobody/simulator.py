@@ -309,8 +309,12 @@ class Simulator:
             )
             raise ValueError(f"the state must be of one floating dtype on one device, got {listing}")
         yc, yd = self.circuit.pack(state)
-        self.circuit.to(dtype=yc.dtype, device=yc.device)
-        tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())  # cast by circuit.to
+        tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())
+        # nn.Module.to casts the floating tensors and moves all: a walk of every module, skipped
+        # where there is nothing to cast or move
+        if any(t.device != yc.device or (t.is_floating_point() and t.dtype != yc.dtype) for t in tensors):
+            self.circuit.to(dtype=yc.dtype, device=yc.device)
+            tensors = list(self.circuit.buffers()) + list(self.circuit.parameters())
         self.strategy.needs_grad = self.circuit.requiring_grad() if any(t.requires_grad for t in tensors) else []
         if self.body is not None and self.strategy.needs_grad:
             raise ValueError(
