@@ -7,12 +7,14 @@ the fused step's goals on one thread: batch 8 >= 2.5, batch 256 >= 3). Beside th
 bound of its step on this core (``benchmarks/limit.py``: its statements per system-step over the
 core's throughput measured in the same rounds). Numba, the modes and the throughput kernel
 alternate in ``--rounds`` rounds; the ratio is the median over rounds, the rates and the throughput
-the best. ``--lanes 1,0`` also runs the fused step one system at a time (lanes of 1: the code
-before lanes) in the same run, ``--lanes 1,0,4+mvec`` also with glibc's vector libm. Machines here
-are shared and noisy: compare ratios, not absolute rates.
+the best. ``--lanes`` lists the fused step's variants, each run in the same rounds: a lane width
+(``0``: its default; ``1``: one system at a time, the code before lanes) with ``+mvec`` for glibc's
+vector libm or ``+libm`` for libm's scalar functions lane by lane (neither: the default, the vector
+libm where the machine has it). Machines here are shared and noisy: compare ratios, not absolute
+rates.
 
     python -m benchmarks.bench_step                      # the fused step, eager too
-    python -m benchmarks.bench_step --modes fused --lanes 1,0
+    python -m benchmarks.bench_step --modes fused --lanes 1+libm,0+libm,0+mvec
     python -m benchmarks.bench_step --modes compiled  # inductor's compiled loop (C++ wrapper)
     python -m benchmarks.bench_step --modes eager --steps 500
 """
@@ -99,7 +101,7 @@ def main(argv: list[str] | None = None) -> dict:
         "--lanes",
         default="0",
         help="comma list of the fused step's lanes ($NEUROBODY_FUSED_LANES; 0: its default), each with +mvec"
-        " for glibc's vector libm ($NEUROBODY_FUSED_LIBMVEC=1)",
+        " for glibc's vector libm or +libm for the scalar one ($NEUROBODY_FUSED_LIBMVEC 1 or 0; neither: the default)",
     )
     p.add_argument("--json", default=None, help="also write the results here")
     args = p.parse_args(argv)
@@ -115,10 +117,10 @@ def main(argv: list[str] | None = None) -> dict:
         for mode, lanes in runs:
             steps = args.steps if mode != "eager" else max(args.steps // 20, 20)
             lanes, _, libm = lanes.partition("+")
-            os.environ["NEUROBODY_FUSED_LANES"], os.environ["NEUROBODY_FUSED_LIBMVEC"] = (
-                lanes or "0",
-                str(int(bool(libm))),
-            )
+            if libm not in ("", "mvec", "libm"):
+                p.error(f"--lanes: {libm!r} is not mvec or libm")
+            os.environ["NEUROBODY_FUSED_LANES"] = lanes or "0"
+            os.environ["NEUROBODY_FUSED_LIBMVEC"] = {"": "", "mvec": "1", "libm": "0"}[libm]
             timers.append((mode, steps, *torch_timer(batch, steps, dt, mode, args.chunk)))
         # numba and the modes alternate, so that a shared machine's changing load hits all alike
         base, rates = [], [[] for _ in timers]

@@ -39,8 +39,9 @@ covers many control steps with no Python between them.
 The compiled libraries are kept by the hash of their source in ``$NEUROBODY_CACHE/fused`` (by
 default in the temporary folder), so a circuit compiles once per machine; ``$CXX`` and
 ``$NEUROBODY_CXXFLAGS`` choose the compiler and its options,
-``$NEUROBODY_FUSED_LANES`` the systems of a lane (1: one at a time) and ``$NEUROBODY_FUSED_LIBMVEC=1``
-glibc's vector libm (:mod:`~neurobody.fused.lanes`).
+``$NEUROBODY_FUSED_LANES`` the systems of a lane (1: one at a time) and ``$NEUROBODY_FUSED_LIBMVEC``
+whether float64 lanes call glibc's vector libm (1, the default where it is there) or its scalar
+functions lane by lane (0; :mod:`~neurobody.fused.lanes`).
 """
 
 from .build import CXXFLAGS, build_library, compiler

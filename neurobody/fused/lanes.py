@@ -11,11 +11,15 @@ a minimum) is a select of both sides; a mathematical function (exp, tanh, atan2,
 libm's scalar function called on each lane. So a system's numbers do not depend on the lanes it
 shares, nor on the batch: a batch equals its systems run one by one, to the bit.
 
-Those calls are most of a lane's time on the paper's circuit (51 per system-step). glibc's vector
-libm (libmvec) computes exp, tanh, sin, cos and atan2 of four float64 lanes at once, within 4 ulp
-of libm's scalar results, not equal to them: it is opt-in (``$NEUROBODY_FUSED_LIBMVEC=1``, see
-:func:`vector_libm`), and then a single system runs in a lane of four too (the other three repeat
-it), so that a system's numbers still do not depend on its batch.
+Those calls are most of a lane's time on the paper's circuit (54 per system-step). glibc's vector
+libm (libmvec, its AVX2 functions) computes exp, tanh, sin, cos, log and atan2 of four float64
+lanes at once, within 4 ulp of libm's scalar results, not equal to them. It is the default where
+it is there (x86-64 with glibc's ``libmvec``, :func:`vector_libm`; ``$NEUROBODY_FUSED_LIBMVEC=0``
+calls the scalar libm per lane instead, as the builds before it did), and then a single system
+runs in a lane of four too (the other three repeat it), so that a system's numbers still do not
+depend on its batch: a batch equals its systems run alone to the bit, and a replay its run.
+Against the scalar libm, every fused run moves by rounding (a chaotic run's trajectory then
+departs from the scalar one's as it would under another rounding of any one step).
 
 In a co-simulation (:class:`~neurobody.fused.Coupling`) the neural step runs in lanes and the
 body's C entry points are called system by system (a lane's systems in turn); a system whose body
@@ -28,9 +32,14 @@ a mask again (``nb_cvt<bool>``), so that arithmetic on booleans stays as C++ doe
 
 from __future__ import annotations
 
+import functools
 import os
+import platform
 
 import torch
+
+from .build import build_library
+from .scalar import FusionError
 
 __all__ = ["LIBMVEC_FLAGS", "lanes_for", "preamble", "vector_libm"]
 
@@ -39,8 +48,31 @@ LIBMVEC_FLAGS = ("-lmvec",)
 
 
 def vector_libm() -> bool:
-    """Whether float64 lanes of 4 call glibc's vector libm (``$NEUROBODY_FUSED_LIBMVEC=1``)."""
-    return os.environ.get("NEUROBODY_FUSED_LIBMVEC", "0") == "1"
+    """Whether float64 lanes of 4 call glibc's vector libm: ``$NEUROBODY_FUSED_LIBMVEC`` ``1`` or
+    ``0``, else wherever the machine has it (x86-64, and glibc's AVX2 ``libmvec`` links and loads)."""
+    chosen = os.environ.get("NEUROBODY_FUSED_LIBMVEC", "")
+    if chosen not in ("", "0", "1"):
+        raise ValueError(f"$NEUROBODY_FUSED_LIBMVEC must be 0 or 1, got {chosen!r}")
+    return chosen == "1" or (not chosen and _has_libmvec())
+
+
+@functools.cache
+def _has_libmvec() -> bool:
+    # a probe that calls one function, compiled once per machine (the libraries' cache)
+    if platform.machine() not in ("x86_64", "AMD64"):
+        return False
+    try:
+        build_library(_PROBE, LIBMVEC_FLAGS)
+    except (FusionError, OSError):
+        return False
+    return True
+
+
+_PROBE = r"""
+#include <immintrin.h>
+extern "C" __m256d _ZGVdN4v_exp(__m256d);
+extern "C" double nb_probe(double x) { return _mm256_cvtsd_f64(_ZGVdN4v_exp(_mm256_set1_pd(x))); }
+"""
 
 
 def lanes_for(dtype: torch.dtype, batch: int) -> int:
@@ -155,7 +187,7 @@ NB_MAP(nb_erf, std::erf) NB_MAP(nb_log2, std::log2) NB_MAP(nb_log10, std::log10)
 NB_MAP(nb_floor, std::floor) NB_MAP(nb_ceil, std::ceil) NB_MAP(nb_trunc, std::trunc)
 NB_MAP(nb_nearbyint, std::nearbyint) NB_MAP(nb_pow, std::pow) NB_MAP(nb_fmod, std::fmod)
 #if defined(NB_LIBMVEC) && defined(__AVX2__) && NB_W == 4
-// glibc's vector libm (within 4 ulp of its scalar functions): opt-in
+// glibc's vector libm (within 4 ulp of its scalar functions): the default where it is there
 #define NB_MVEC(name, f, ...) \
   extern "C" __m256d f(__VA_ARGS__); \
   static inline nb_vf64 name(nb_vf64 a) { return (nb_vf64)f((__m256d)a); }
