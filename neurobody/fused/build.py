@@ -63,14 +63,19 @@ def build_library(source: str, extra_flags: Sequence[str] = ()) -> ctypes.CDLL:
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"step_{key}.so"
     if not lib.exists():
-        # names of this process's own: another may be compiling the same step
-        src = folder / f"step_{key}.{os.getpid()}.cpp"
-        src.write_text(source)
-        tmp = src.with_suffix(".so")
-        # the extra flags (libraries) after the source, where the linker looks for what it needs
-        done = subprocess.run([cxx, *flags, str(src), "-o", str(tmp), *extra], capture_output=True, text=True)
-        if done.returncode:
-            raise FusionError(f"compiling the fused step failed ({cxx}):\n{done.stderr[-4000:]}")
-        os.replace(tmp, lib)
-        src.unlink()
+        # names of this compile's own (not a pid's: processes of two containers sharing the
+        # cache may have the same), since another may be compiling the same step
+        fd, name = tempfile.mkstemp(dir=folder, prefix=f"step_{key}.", suffix=".cpp")
+        src = Path(name)
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(source)
+            tmp = src.with_suffix(".so")
+            # the extra flags (libraries) after the source, where the linker looks for what it needs
+            done = subprocess.run([cxx, *flags, str(src), "-o", str(tmp), *extra], capture_output=True, text=True)
+            if done.returncode:
+                raise FusionError(f"compiling the fused step failed ({cxx}):\n{done.stderr[-4000:]}")
+            os.replace(tmp, lib)
+        finally:
+            src.unlink(missing_ok=True)
     return ctypes.CDLL(str(lib))
