@@ -299,9 +299,8 @@ class Simulator:
         state's dtype and device."""
         if not isinstance(state, TensorDict) or state.batch_dims != 1:
             raise ValueError(f"the state must be a TensorDict of batch size [B], got {type(state).__name__}")
+        # an empty state is refused by circuit.pack, below
         leaves = dict(state.items(include_nested=True, leaves_only=True))
-        if not leaves:
-            raise ValueError("the state is empty: a circuit with no state port has nothing to integrate")
         kinds = {(v.dtype, v.device) for v in leaves.values()}
         if len(kinds) > 1 or not all(v.is_floating_point() for v in leaves.values()):
             listing = ", ".join(

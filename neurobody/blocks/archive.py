@@ -70,6 +70,12 @@ def fitness_weights(fitness: Tensor, weighting: str = "rank", pressure: float | 
     return raw / raw.sum(dim=-1, keepdim=True).clamp(min=torch.finfo(raw.dtype).tiny)
 
 
+def _slot_of(fitness: Tensor, candidate: Tensor) -> Tensor:
+    """The slot ``[B, 1]`` a candidate takes in a best-first archive: after every entry at least
+    as fit (``k``: past the last one, not kept)."""
+    return (fitness >= candidate).to(fitness.dtype).sum(dim=-1, keepdim=True)
+
+
 def insert_sorted(
     fitness: Tensor, members: Tensor, candidate: Tensor, member: Tensor, mask: Tensor
 ) -> tuple[Tensor, Tensor]:
@@ -89,7 +95,7 @@ def insert_sorted(
     """
     k = fitness.shape[-1]
     slot = torch.arange(k, dtype=fitness.dtype, device=fitness.device)
-    position = (fitness >= candidate).to(fitness.dtype).sum(dim=-1, keepdim=True)
+    position = _slot_of(fitness, candidate)
     # elementwise (no gather by a state value): slot i keeps its entry above the position, takes
     # the candidate at it and the entry above it below it
     shifted_f = torch.cat([fitness[:, :1], fitness[:, :-1]], dim=1)
@@ -186,7 +192,7 @@ class VisitArchive(Block):
         fitness = before["visit_best"]
         kept = ended & (when - before["visit_start"] >= self.min_visit)
         new_f, new_m = insert_sorted(before["fitness"], before["members"], fitness, step.inputs_before["weights"], kept)
-        slot = (before["fitness"] >= fitness).to(fitness.dtype).sum(dim=-1, keepdim=True)
+        slot = _slot_of(before["fitness"], fitness)
         new = {"fitness": new_f, "members": new_m, "visit_best": best, "visit_start": start}
         values = torch.cat([fitness, slot], dim=1)
         return new, {"archived": Event(mask=kept[:, 0], time=when[:, 0], values=values)}
