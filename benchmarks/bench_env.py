@@ -3,10 +3,13 @@
 The paper's mass-spring circuit (Figure 1, learning on) at batch 64 as
 :class:`~neurobody.envs.CircuitEnv` with the CPGs' ``z`` as the action and 10 RK4 steps per
 environment step, against :class:`~neurobody.simulator.Simulator` (``stepping="fused"``) on the
-same circuit and batch, both in system-steps per second; and a 100-step ``Simulator.run``
-against a 100,000-step one (a run's fixed cost per call). The two sides of each ratio alternate
-in short rounds, so that a shared machine's load hits both alike; the ratio is the median.
-Goals: the environment >= 0.5 of the simulator; a 100-step run >= 0.8 of a long run.
+same circuit and batch, both in system-steps per second; and at batch 8, 100 steps continued
+in memory (:class:`~neurobody.live.LiveRun`, one call of the fused step) and a 100-step
+``Simulator.run`` (which checks and packs a state TensorDict, logs events, records samples and
+returns a :class:`~neurobody.recording.Run`), each against a 100,000-step run: a call's fixed
+cost. The sides of each ratio alternate in short rounds, so that a shared machine's load hits
+them alike; the ratio is the median. Goals: the environment >= 0.5 of the simulator; 100 steps
+at a time >= 0.8 of a long run.
 
     python -m benchmarks.bench_env [--rounds 5] [--batch 64] [--control-steps 10] [--eager]
 
@@ -22,7 +25,7 @@ import time
 import torch
 from tensordict import TensorDict
 
-from neurobody import Simulator
+from neurobody import LiveRun, Simulator
 from neurobody.architectures import PaperConfig
 from neurobody.envs import CircuitEnv
 from neurobody.experiments.massspring import massspring_circuit
@@ -54,6 +57,14 @@ def run_rate(sim: Simulator, state, steps: int, repeats: int) -> float:
     return state.batch_size[0] * steps * repeats / (time.perf_counter() - start)
 
 
+def live_rate(live: LiveRun, steps: int, repeats: int) -> float:
+    """System-steps per second of ``repeats`` calls of ``steps`` steps of a live run."""
+    start = time.perf_counter()
+    for _ in range(repeats):
+        live.advance(steps)
+    return live.yc.shape[-1] * steps * repeats / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=5)
@@ -79,11 +90,15 @@ def main() -> None:
         env_rate(env, 3)
     run_rate(sim, state, 1000, 1)
     run_rate(short_sim, short_state, 100, 3)
-    rates: dict[str, list[float]] = {name: [] for name in [*(f"env {n}" for n in envs), "simulator", "short", "long"]}
+    live = LiveRun(short_sim, short_state, read=["performance.E"])
+    live_rate(live, 100, 3)
+    names = [*(f"env {n}" for n in envs), "simulator", "live", "short", "long"]
+    rates: dict[str, list[float]] = {name: [] for name in names}
     for _ in range(args.rounds):
         for name, env in envs.items():
             rates[f"env {name}"].append(env_rate(env, 200))
         rates["simulator"].append(run_rate(sim, state, 20_000, 1))
+        rates["live"].append(live_rate(live, 100, 200))
         rates["short"].append(run_rate(short_sim, short_state, 100, 50))
         rates["long"].append(run_rate(short_sim, short_state, 100_000, 1))
     median = {name: statistics.median(r) for name, r in rates.items()}
@@ -92,10 +107,10 @@ def main() -> None:
         ratio = median[f"env {name}"] / median["simulator"]
         print(f"  env ({name}): {median[f'env {name}']:.3g} system-steps/s = {ratio:.2f} x the simulator")
     print(f"  simulator (fused, runs of 20,000 steps): {median['simulator']:.3g} system-steps/s")
-    print(
-        f"batch 8: a 100-step run {median['short']:.3g} system-steps/s, a 100,000-step run {median['long']:.3g}:"
-        f" {median['short'] / median['long']:.2f} x"
-    )
+    long = median["long"]
+    print(f"batch 8, a 100,000-step Simulator.run: {long:.3g} system-steps/s; 100 steps at a time:")
+    print(f"  LiveRun.advance(100): {median['live']:.3g} = {median['live'] / long:.2f} x")
+    print(f"  Simulator.run of 100 steps: {median['short']:.3g} = {median['short'] / long:.2f} x")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from .body import BODY_INPUT, BODY_OUTPUTS, ExternalBody, NativeBody
 from .circuit import Circuit, PortRef, WiringError
 from .fused import FusionError
 from .integrators import INTEGRATORS, euler_step, get_integrator, rk4_step
+from .live import LiveRun
 from .recording import EventLog, Run, RunFolderError
 from .simulator import SimulationError, Simulator
 from .stepping import Mode
@@ -33,6 +34,7 @@ __all__ = [
     "get_integrator",
     "rk4_step",
     "Simulator",
+    "LiveRun",
     "Mode",
     "SimulationError",
     "FusionError",

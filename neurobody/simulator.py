@@ -232,7 +232,7 @@ class Simulator:
         if not math.isfinite(t0):
             raise ValueError(f"t0 must be finite, got {t0}")
         steps = self.steps_of(duration)
-        yc, yd = self._prepare(state)
+        yc, yd = self.pack(state)
         widths = self.strategy.event_widths(yc, yd, t0)
         info = self._configuration(yc, t0, duration) | (meta or {})
         shape = (batch_of(yc), n_samples(steps, self.every))
@@ -274,7 +274,7 @@ class Simulator:
                 f"{path} stopped with its body ahead of its neural state (an error inside a co-simulated"
                 " call): its last checkpoint holds no body state to resume from"
             )
-        yc, yd = self._prepare(saved.state)
+        yc, yd = self.pack(saved.state)
         t0, duration = saved.meta["t0"], saved.meta["duration"]
         events = self.strategy.event_widths(yc, yd, t0)  # first: it settles the mode the configuration names
         current = self._configuration(yc, t0, duration) | {"events": events}
@@ -294,9 +294,15 @@ class Simulator:
         get = getattr(self.body, "get_state", None)
         return None if get is None else get()
 
-    def _prepare(self, state: TensorDict) -> tuple[Tensor, Tensor]:
-        """Check a state against the circuit and pack it; the circuit's parameters move to the
-        state's dtype and device."""
+    def pack(self, state: TensorDict) -> tuple[Tensor, Tensor]:
+        """Check a state against the circuit and pack it into the flat ``(yc, yd)``
+        (:meth:`~neurobody.circuit.Circuit.pack`); the circuit's parameters move to the state's
+        dtype and device.
+
+        Raises:
+            ValueError: not a TensorDict of batch size ``[B]``, not of one floating dtype and
+                device, empty, or of shapes the circuit's blocks or parameters do not take.
+        """
         if not isinstance(state, TensorDict) or state.batch_dims != 1:
             raise ValueError(f"the state must be a TensorDict of batch size [B], got {type(state).__name__}")
         # an empty state is refused by circuit.pack, below

@@ -11,7 +11,6 @@ Every spec is derived from the ports' declared shapes, with a leading batch dime
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable, Sequence
 
 import torch
@@ -22,7 +21,7 @@ from torchrl.envs import EnvBase
 
 from ..blocks.held import HeldInput
 from ..circuit import Circuit, PortRef, WiringError, parse_ref
-from ..fused import FusedStepper, FusionError
+from ..live import LiveRun
 from ..simulator import Simulator
 
 __all__ = ["CircuitEnv"]
@@ -82,7 +81,7 @@ class CircuitEnv(EnvBase):
         held = HeldInput(shape, initial=circuit.input_value(target, *circuit.pack(start)))
         self.circuit = circuit.rewired({action_block: held}, [(PortRef(action_block, "value"), target)])
         self.action_target, self._action_block = target, action_block
-        self.simulator = Simulator(self.circuit, dt, progress=False)
+        self.simulator = Simulator(self.circuit, dt, progress=False, stepping="fused" if fused else "eager")
         self.control_steps = int(control_steps)
         self.max_steps = None if max_steps is None else int(max_steps)
         resolved = [self.circuit.resolve(k) for k in observations]
@@ -107,59 +106,48 @@ class CircuitEnv(EnvBase):
         self.reward_spec = Unbounded(shape=(b, 1), dtype=f64)
         flag = Categorical(2, shape=(b, 1), dtype=torch.bool)
         self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(b,))
-        self._yc, self._yd = self.circuit.pack(self._start_state(b))
-        self._t = torch.zeros((), dtype=f64)
         self._steps = torch.zeros(b, dtype=torch.long)
-        self._fused = bool(fused)
-        #: what a step reads: the observations and the reward (a port may be both)
-        self._read_keys = list(dict.fromkeys([*self._observed, self._reward]))
-        self._stepper: FusedStepper | None = None
+        # the systems, stepped call by call; a step reads the observations and the reward (a
+        # port may be both) at its end, in the fused call where there is one
+        read = [str(k) for k in dict.fromkeys([*self._observed, self._reward])]
+        self._live = LiveRun(self.simulator, self._start_state(b), read=read)
 
     # -- EnvBase ------------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         b = self.batch_size[0]
         yc, yd = self.circuit.pack(self._start_state(b))
         mask = None if tensordict is None else tensordict.get("_reset", None)
+        live = self._live
         if mask is None:
-            self._yc, self._yd = yc, yd
+            live.yc, live.yd = yc, yd
             self._steps.zero_()
         else:
             rows = mask.reshape(b).to(torch.bool)
-            self._yc = torch.where(rows, yc, self._yc)
-            self._yd = torch.where(rows, yd, self._yd)
+            live.yc, live.yd = torch.where(rows, yc, live.yc), torch.where(rows, yd, live.yd)
             self._steps[rows] = 0
         flags = torch.zeros(b, 1, dtype=torch.bool)
         return self._observe({"done": flags, "terminated": flags.clone(), "truncated": flags.clone()})
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        command = tensordict.get(self.action_key).to(self._yc.dtype)
-        yc, yd = self.circuit.assign(self._yc, self._yd, self._action_block, {"value": command})
-        stepper = self._fused_stepper(yc, yd)
-        read = None
-        if stepper is None:
-            yc, yd, _, _ = self.simulator.advance(yc, yd, self._t, self.control_steps)
-        else:
-            n = torch.tensor(self.control_steps, dtype=torch.int64)
-            yc, yd, _, samples, _ = stepper(yc, yd, self._t, n)
-            read = dict(zip(self._read_keys, samples, strict=True))
-        self._yc, self._yd = yc, yd
-        self._t = self._t + self.control_steps * self.simulator.dt
+        live = self._live
+        command = tensordict.get(self.action_key).to(live.yc.dtype)
+        live.yc, live.yd = self.circuit.assign(live.yc, live.yd, self._action_block, {"value": command})
+        # a system that stops being finite steps on, its episode ended below
+        read = live.advance(self.control_steps, strict=False)
         self._steps += 1
         b = self.batch_size[0]
-        terminated = ~(torch.isfinite(yc).all(dim=0) & torch.isfinite(yd).all(dim=0)).reshape(b, 1)
+        terminated = ~(torch.isfinite(live.yc).all(dim=0) & torch.isfinite(live.yd).all(dim=0)).reshape(b, 1)
         truncated = torch.zeros_like(terminated)
         if self.max_steps is not None:
             truncated = (self._steps >= self.max_steps).reshape(b, 1) & ~terminated
-        if read is None:
-            read = self.circuit.read(self._read_keys, yc, yd)
-        reward = read[self._reward].reshape(b, 1).clone()
+        reward = read[str(self._reward)].reshape(b, 1).clone()
         flags = {"reward": reward, "done": terminated | truncated, "terminated": terminated, "truncated": truncated}
         return self._observe(flags, read)
 
     @property
     def stepping(self) -> str:
         """``"fused"`` while the control steps run through the fused step, else ``"eager"``."""
-        return "fused" if self._fused else "eager"
+        return self._live.stepping
 
     def _set_seed(self, seed: int | None) -> None:
         # the dynamics are deterministic; the seed makes the specs' random actions repeatable
@@ -173,35 +161,13 @@ class CircuitEnv(EnvBase):
         held = self.circuit.blocks[self._action_block].initial_state(batch, torch.float64, torch.device("cpu"))
         return start.update({self._action_block: TensorDict(held, batch_size=[batch])})
 
-    def _fused_stepper(self, yc: Tensor, yd: Tensor) -> FusedStepper | None:
-        """The fused step of ``control_steps`` steps that reads the observations and the reward,
-        built at the first step (``None``: stepping eagerly)."""
-        if not self._fused:
-            return None
-        if self._stepper is None or not self._stepper.fits(yc, yd):
-            try:
-                if self.circuit.requiring_grad():
-                    raise FusionError(f"{', '.join(self.circuit.requiring_grad())} require(s) a gradient")
-                self._stepper = FusedStepper(
-                    self.simulator.step,
-                    lambda yc, yd: list(self.circuit.read(self._read_keys, yc, yd).values()),
-                    self.circuit,
-                    yc,
-                    yd,
-                    [],  # the environment logs no events
-                    1,
-                    self.simulator.dt,
-                )
-            except FusionError as error:
-                warnings.warn(f"{error}; the environment steps eagerly instead", stacklevel=4)
-                self._fused = False
-                return None
-        return self._stepper
-
-    def _observe(self, extra: dict[str, Tensor], values: dict | None = None) -> TensorDict:
+    def _observe(self, extra: dict[str, Tensor], values: dict[str, Tensor] | None = None) -> TensorDict:
+        """The observations (``values``: read at the end of the step, else now) with ``extra``."""
         if values is None:
-            values = self.circuit.read(self._observed, self._yc, self._yd)
+            values = {
+                str(k): v.clone() for k, v in self.circuit.read(self._observed, self._live.yc, self._live.yd).items()
+            }
         out = TensorDict(extra, batch_size=self.batch_size)
         for ref in self._observed:
-            out[ref.block, ref.port] = values[ref].clone()
+            out[ref.block, ref.port] = values[str(ref)]
         return out

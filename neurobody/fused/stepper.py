@@ -426,12 +426,27 @@ class FusedStepper:
         """Whether this compiled step runs the state ``(yc, yd)`` with the circuit's tensors as
         they are: the state's dtype and batch size (which decides the tensors held per system),
         the tensors' shapes and dtypes, and the values of the integers compiled in."""
-        if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
+        return self._current(yc, yd) is not None
+
+    def bind(self, yc: Tensor, yd: Tensor) -> bool:
+        """:meth:`fits`, and where it does, the circuit's tensors read again (one replaced by
+        another of the same shape and dtype is read from its new address): what a caller that
+        steps call by call, its circuit's tensors free to change between calls, checks first."""
+        current = self._current(yc, yd)
+        if current is None or not all(b.is_contiguous() for b in current):
             return False
+        if any(new is not old for new, old in zip(current, self._buffers, strict=True)):
+            self._buffers, self._pointers = current, [b.data_ptr() for b in current]
+        return True
+
+    def _current(self, yc: Tensor, yd: Tensor) -> list[Tensor] | None:
+        """The circuit's tensors the step reads, where they and the state fit it (else ``None``)."""
+        if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
+            return None
         current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
         if [(b.shape, b.dtype) for b in current] != self.buffer_specs:
-            return False
-        return all(torch.equal(current[k], v) for k, v in self.literals.items())
+            return None
+        return current if all(torch.equal(current[k], v) for k, v in self.literals.items()) else None
 
     def refresh(self) -> None:
         """Read the buffers' addresses again (the simulator does at the start of every run:
