@@ -4,7 +4,7 @@ the fused step.
 :meth:`Simulator.run <neurobody.simulator.Simulator.run>` is a whole run: it checks and packs a
 state TensorDict, logs the events, records the samples and returns a
 :class:`~neurobody.recording.Run` holding the final state as a TensorDict. A short run pays that
-at every call (about 1.5 ms at batch 8, where 100 steps of the paper's circuit take 0.3 ms). A
+at every call (about 2 ms at batch 8, where 100 steps of the paper's circuit take 0.3 ms). A
 :class:`LiveRun` pays the checks and the packing once; each :meth:`LiveRun.advance` is then one
 call of the fused step (:mod:`neurobody.fused`), which also reads the ports asked for at its end.
 What it leaves out is what makes a run a record: no samples, no event log, no folder. The events
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import warnings
+import weakref
 from collections.abc import Iterable
 
 import torch
@@ -31,16 +32,21 @@ from .stepping import Mode
 
 __all__ = ["LiveRun"]
 
+#: the fused steps built for each simulator, by the ports they read: another live run of the
+#: simulator (a copy) calls a twin of one, instead of tracing and compiling the step again (seconds)
+_BUILT: weakref.WeakKeyDictionary[Simulator, dict[tuple[str, ...], FusedStepper]] = weakref.WeakKeyDictionary()
+
 
 class LiveRun:
     """The systems of ``state`` under ``simulator``, from time ``t0``, advanced by :meth:`advance`.
 
     Args:
-        simulator: the simulator whose circuit, step and ``dt`` it uses. With ``stepping="fused"``
-            each :meth:`advance` is one call of the fused step; in the other modes, and where
-            the circuit cannot be fused or a tensor of it requires a gradient, the steps run
-            eagerly, one after another (with a warning naming why, where fusion was asked for);
-            :attr:`stepping` says which.
+        simulator: the simulator whose circuit, step, ``dt`` and mode it uses. With
+            ``stepping="fused"`` each :meth:`advance` is one call of the fused step; in the
+            other modes, and where the live run's fused step cannot be built (a tensor of the
+            circuit requires a gradient, or an operation the fusion does not take), the steps
+            go in the simulator's chunks, as its runs step them (with its fallbacks and their
+            warnings); :attr:`stepping` says which.
         state: the state TensorDict to start from (checked as :meth:`Simulator.run` checks it).
         t0: the time of ``state``.
         read: ``"block.port"`` keys (state or output ports) that :meth:`advance` returns.
@@ -83,8 +89,9 @@ class LiveRun:
 
     @property
     def stepping(self) -> str:
-        """``"fused"`` while :meth:`advance` calls the fused step, else ``"eager"``."""
-        return "fused" if self._fused else "eager"
+        """``"fused"`` while :meth:`advance` calls the live run's fused step, else the mode the
+        simulator's chunks step in (:attr:`Simulator.stepping`)."""
+        return "fused" if self._fused else str(self.simulator.stepping)
 
     @property
     def state(self) -> TensorDict:
@@ -95,6 +102,13 @@ class LiveRun:
     def state(self, state: TensorDict) -> None:
         # checked and packed as a run's start is (the time goes on)
         self.yc, self.yd = self.simulator.pack(state)
+
+    def copy(self) -> LiveRun:
+        """A live run from this one's state (a copy), start time and steps, reading the same
+        ports: a branch that goes on by itself (as the displaced copy of a Lyapunov exponent)."""
+        other = LiveRun(self.simulator, self.state, self.t0, self._names)
+        other.steps = self.steps
+        return other
 
     def advance(self, steps: int, strict: bool = True) -> dict[str, Tensor]:
         """Take ``steps`` steps; returns the ports of ``read`` at the end, ``{"block.port": [B,
@@ -115,11 +129,8 @@ class LiveRun:
             n_steps = torch.tensor(n, dtype=torch.int64)
             yc, yd, _, values, finite = stepper(self.yc, self.yd, self._t0, n_steps, 0, None, self.steps)
         else:
-            yc, yd = self.yc, self.yd
-            for i in range(n):
-                yc, yd, _ = self.simulator.step(yc, yd, self.t0 + (self.steps + i) * self.simulator.dt)
+            yc, yd, finite = self._in_chunks(n, strict)
             values = tuple(self.circuit.read(self.keys, yc, yd).values())
-            finite = torch.isfinite(yc).all() & torch.isfinite(yd).all()
         if strict and not bool(finite):
             where = self.circuit.locate_nonfinite(yc, yd)
             key, elems = where if where is not None else ("?", [])
@@ -130,31 +141,49 @@ class LiveRun:
         self.yc, self.yd, self.steps = yc, yd, self.steps + n
         return {name: v.clone() for name, v in zip(self._names, values, strict=True)}
 
+    def _in_chunks(self, n: int, strict: bool) -> tuple[Tensor, Tensor, bool]:
+        """``n`` steps in the simulator's chunks, counted from ``t0`` as a run's are (their event
+        rows dropped): the state and whether it stayed finite (``strict``: stopping at the first
+        chunk where it did not)."""
+        strategy, every = self.simulator.strategy, self.simulator.every
+        yc, yd, finite, done = self.yc, self.yd, True, 0
+        while done < n and (finite or not strict):
+            k, at = min(strategy.chunk, n - done), self.steps + done
+            yc, yd, _, _, ok = strategy.advance_chunk(yc, yd, self.t0, at, k, at % every)
+            finite, done = finite and bool(ok), done + k
+        return yc, yd, finite
+
     def _fused_stepper(self) -> FusedStepper | None:
         """The fused step of any number of steps that reads :attr:`keys` at its end and logs no
         events, built at the first call and again where the circuit's tensors no longer fit it;
-        ``None``: stepping eagerly. A tensor of the circuit replaced since the last call is read
-        from its new address."""
+        ``None``: stepping in the simulator's chunks. A tensor of the circuit replaced since the
+        last call is read from its new address."""
         if not self._fused:
             return None
         if self._stepper is None or not self._stepper.bind(self.yc, self.yd):
-            try:
-                grads = self.circuit.requiring_grad()
-                if grads:
-                    raise FusionError(f"{', '.join(grads)} require(s) a gradient, which only eager stepping gives")
-                self._stepper = FusedStepper(
-                    self.simulator.step,
-                    lambda yc, yd: list(self.circuit.read(self.keys, yc, yd).values()),
-                    self.circuit,
-                    self.yc,
-                    self.yd,
-                    [],
-                    1,
-                    self.simulator.dt,
-                    threads=self.simulator.strategy.threads,
-                )
-            except FusionError as error:
-                warnings.warn(f"{error}; the live run steps eagerly instead", stacklevel=3)
+            if self.circuit.requiring_grad():
+                # the simulator's chunks step it eagerly, with its warning naming the tensors
                 self._fused = False
                 return None
+            built = _BUILT.setdefault(self.simulator, {})
+            key = tuple(self._names)
+            if key not in built or not built[key].fits(self.yc, self.yd):
+                try:
+                    built[key] = FusedStepper(
+                        self.simulator.step,
+                        lambda yc, yd: list(self.circuit.read(self.keys, yc, yd).values()),
+                        self.circuit,
+                        self.yc,
+                        self.yd,
+                        [],
+                        1,
+                        self.simulator.dt,
+                        threads=self.simulator.strategy.threads,
+                    )
+                except FusionError as error:
+                    warnings.warn(f"{error}; the live run steps in its simulator's chunks instead", stacklevel=3)
+                    self._fused = False
+                    return None
+            self._stepper = built[key].twin()
+            self._stepper.bind(self.yc, self.yd)
         return self._stepper

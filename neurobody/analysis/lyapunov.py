@@ -14,13 +14,13 @@ is below float32's resolution.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import torch
 from tensordict import TensorDict
 from torch import Tensor
 
+from ..live import LiveRun
 from ..simulator import Simulator
 
 __all__ = ["largest_lyapunov", "lyapunov_of_circuit"]
@@ -110,11 +110,10 @@ def lyapunov_of_circuit(
     The continuous state ports are displaced and measured; the discrete states (in the paper's
     circuit, the phase monitor's latched phases, validity, crossing times and period) are not
     perturbed: each copy carries its own, so a copy whose crossing falls a step later latches it
-    a step later, as its own trajectory does. The reference and the displaced copy are each
-    advanced with :meth:`~neurobody.simulator.Simulator.run` over one renormalisation interval
-    at a time, so a compiled, looped simulator (``stepping="compiled"`` or ``"fused"``) measures long
-    horizons fast; per-system parameters of the circuit apply to both copies. Give the
-    simulator no recorded keys (its records of each interval are dropped).
+    a step later, as its own trajectory does. The reference and the displaced copy are each a
+    :class:`~neurobody.live.LiveRun`, advanced one renormalisation interval at a time (with
+    ``stepping="fused"``, one call of the fused step per interval, so that long horizons are fast,
+    however short the interval); per-system parameters of the circuit apply to both copies.
 
     Args:
         simulator: gives the circuit, the step ``dt`` and the stepping.
@@ -136,35 +135,21 @@ def lyapunov_of_circuit(
         raise ValueError(f"need dt <= renorm_time <= duration, got {renorm_time=}, {duration=}")
     if not d0 > 0:
         raise ValueError(f"d0 must be > 0, got {d0}")
-    ports = [(name, p) for name, block in simulator.circuit.blocks.items() for p in block.state_ports]
-    continuous = [(name, p) for name, p in ports if not p.discrete]
-    b = int(state.batch_size[0])
-
-    def flat(td: TensorDict) -> Tensor:
-        return torch.cat([td[name, p.name].reshape(b, -1) for name, p in continuous], dim=1)
-
-    def with_flat(td: TensorDict, y: Tensor) -> TensorDict:
-        td = td.clone()
-        for (name, p), part in zip(
-            continuous, y.split([math.prod(p.shape) for _, p in continuous], dim=1), strict=True
-        ):
-            td[name, p.name] = part.reshape(b, *p.shape).to(td[name, p.name].dtype)
-        return td
-
-    def advance(td: TensorDict, t: float, seconds: float) -> tuple[TensorDict, float]:
-        run = simulator.run(td, seconds, t0=t, progress=False)
-        return run.state, run.t
-
-    ref, t = (state, t0) if transient <= 0 else advance(state, t0, transient)
+    ref = LiveRun(simulator, state, t0=t0)
+    if transient > 0:
+        ref.advance(simulator.steps_of(transient))
+    # the continuous state is the flat yc [D, B]; the copy is displaced there, its discrete state its own
+    y = ref.yc.t()
     gen = torch.Generator().manual_seed(seed)
-    y = flat(ref)
     direction = torch.randn(y.shape, generator=gen, dtype=torch.float64).to(y)
     direction = direction / torch.linalg.vector_norm(direction, dim=1, keepdim=True)
-    per = with_flat(ref, y + d0 * direction)
-    total = torch.zeros(b, dtype=torch.float64, device=y.device)
+    per = ref.copy()
+    per.yc = (y + d0 * direction).t().contiguous()
+    total = torch.zeros(y.shape[0], dtype=torch.float64, device=y.device)
     for _ in range(n_renorm):
-        (ref, t_next), (per, _) = advance(ref, t, steps * simulator.dt), advance(per, t, steps * simulator.dt)
-        growth, pulled = _renormalise(flat(ref), flat(per), d0)
+        ref.advance(steps)
+        per.advance(steps)
+        growth, pulled = _renormalise(ref.yc.t(), per.yc.t(), d0)
         total = total + growth
-        per, t = with_flat(per, pulled), t_next
+        per.yc = pulled.t().contiguous()
     return total / (n_renorm * steps * simulator.dt)

@@ -44,9 +44,11 @@ class CircuitEnv(EnvBase):
             default ``circuit.initial_state``. The action starts at the value the input read there.
         action_block: the name of the added :class:`~neurobody.blocks.held.HeldInput` block.
         fused: step the control steps through the fused step (:mod:`neurobody.fused`: one C++
-            call per environment step, which also reads the observations and the reward); where
-            the circuit cannot be fused (or needs gradients), the steps run eagerly, with a
-            warning naming why. ``False``: always eagerly.
+            call per environment step, which also reads the observations and the reward,
+            through a :class:`~neurobody.live.LiveRun`); where the circuit cannot be fused (or
+            needs gradients), the steps go down the simulator's fallback chain
+            (:data:`~neurobody.stepping.FALLBACK`), with a warning naming why. ``False``: always
+            eagerly.
 
     A system whose state stops being finite is terminated. ``"_reset"`` masks reset only the
     systems they mark.
@@ -81,7 +83,8 @@ class CircuitEnv(EnvBase):
         held = HeldInput(shape, initial=circuit.input_value(target, *circuit.pack(start)))
         self.circuit = circuit.rewired({action_block: held}, [(PortRef(action_block, "value"), target)])
         self.action_target, self._action_block = target, action_block
-        self.simulator = Simulator(self.circuit, dt, progress=False, stepping="fused" if fused else "eager")
+        stepping, k = "fused" if fused else "eager", int(control_steps)
+        self.simulator = Simulator(self.circuit, dt, every=k, chunk=k, stepping=stepping, progress=False)
         self.control_steps = int(control_steps)
         self.max_steps = None if max_steps is None else int(max_steps)
         resolved = [self.circuit.resolve(k) for k in observations]
@@ -146,7 +149,8 @@ class CircuitEnv(EnvBase):
 
     @property
     def stepping(self) -> str:
-        """``"fused"`` while the control steps run through the fused step, else ``"eager"``."""
+        """``"fused"`` while the control steps run through the fused step, else the mode they
+        step in (``"eager"`` with ``fused=False``)."""
         return self._live.stepping
 
     def _set_seed(self, seed: int | None) -> None:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import math
 import os
@@ -439,6 +440,14 @@ class FusedStepper:
             self._buffers, self._pointers = current, [b.data_ptr() for b in current]
         return True
 
+    def twin(self) -> FusedStepper:
+        """The same compiled step with result buffers of its own: for a second caller, whose calls
+        may come between this one's (each caller's results stay valid until its next call but
+        one), without tracing and compiling the step again."""
+        other = copy.copy(self)
+        other._results = None
+        return other
+
     def _current(self, yc: Tensor, yd: Tensor) -> list[Tensor] | None:
         """The circuit's tensors the step reads, where they and the state fit it (else ``None``)."""
         if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
@@ -519,8 +528,12 @@ class FusedStepper:
         batch = yc.shape[-1]
         if self._results is None:
             self._results = [self._outputs(batch), self._outputs(batch)]
-        # write into the buffer the input does not live in
-        side = 1 if yc.data_ptr() == self._results[0][0].data_ptr() else 0
+        # write into the buffer the input does not live in (a caller may have replaced one of
+        # yc and yd since the last call, or hold both from calls before)
+        where = [{y.untyped_storage().data_ptr() for y in (yc, yd)} & {r[0].data_ptr()} for r in self._results]
+        if all(where):
+            yc, yd = yc.clone(), yd.clone()
+        side = 1 if where[0] else 0
         state, (yc_out, yd_out), events, samples, finite, pointers, failed = self._results[side]
         torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
         args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]

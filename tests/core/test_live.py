@@ -130,9 +130,9 @@ def test_a_circuit_requiring_a_gradient_steps_eagerly_with_its_gradient():
     circuit = Circuit({"osc": osc})
     sim = Simulator(circuit, DT, stepping="fused", progress=False)
     live = LiveRun(sim, circuit.initial_state(1), read=["osc.q"])
-    with pytest.warns(UserWarning, match="require.* a gradient.*live run steps eagerly"):
+    with pytest.warns(UserWarning, match="require.* a gradient.*stepping loop instead"):
         q = live.advance(100)["osc.q"]
-    assert live.stepping == "eager"
+    assert live.stepping == "loop"
     q.sum().backward()
     # q = cos(omega t): dq/domega = -t sin(omega t), to RK4's error at t = 1
     torch.testing.assert_close(osc.omega.grad, -torch.sin(torch.tensor(1.3, dtype=torch.float64)), atol=1e-8, rtol=0)
@@ -156,3 +156,18 @@ def test_bad_arguments_are_named():
     cosim = Simulator(held, DT, body=Body(), control_steps=1, progress=False)
     with pytest.raises(ValueError, match="a live run steps the circuit alone.*use Simulator.run"):
         LiveRun(cosim, held.initial_state(1))
+
+
+def test_a_copy_goes_on_by_itself():
+    circuit = _circuit()
+    sim = Simulator(circuit, DT, stepping="fused", progress=False)
+    live = LiveRun(sim, circuit.initial_state(3), t0=1.0, read=["osc.q"])
+    live.advance(40)
+    branch = live.copy()
+    assert (branch.t, branch.steps) == (live.t, 40)
+    branch.yc = branch.yc * 1.01
+    same = live.copy()
+    for run in (live, branch, same):
+        run.advance(70)
+    assert torch.equal(same.yc, live.yc) and torch.equal(same.yd, live.yd)
+    assert not torch.equal(branch.yc, live.yc)
