@@ -171,3 +171,24 @@ def test_a_copy_goes_on_by_itself():
         run.advance(70)
     assert torch.equal(same.yc, live.yc) and torch.equal(same.yd, live.yd)
     assert not torch.equal(branch.yc, live.yc)
+
+
+def test_a_state_replaced_in_part_between_calls_steps_on():
+    """yc replaced while yd lives in the fused step's buffers, and yc and yd from two different
+    calls (one in each of its buffers): the call writes where neither is, or copies them."""
+    circuit = _circuit()
+    sim = Simulator(circuit, DT, stepping="fused", progress=False)
+    live = LiveRun(sim, circuit.initial_state(3))
+    live.advance(10)
+    live.yc = live.yc * 1.0  # a new tensor; yd is still the last call's
+    start = live.state
+    live.advance(10)
+    yc, yd = _final(sim, start, 10, t0=10 * DT)
+    assert torch.equal(live.yc, yc) and torch.equal(live.yd, yd)
+    older = live.yd
+    live.advance(10)
+    live.yd = older  # yc in one buffer, yd in the other
+    start = live.state
+    live.advance(10)
+    yc, yd = _final(sim, start, 10, t0=30 * DT)
+    assert torch.equal(live.yc, yc) and torch.equal(live.yd, yd)
