@@ -2,7 +2,8 @@
 
 The paper's mass-spring circuit (Figure 1, learning on) at batch 64 as
 :class:`~neurobody.envs.CircuitEnv` with the CPGs' ``z`` as the action and 10 RK4 steps per
-environment step, against :class:`~neurobody.simulator.Simulator` (``stepping="fused"``) on the
+environment step (a policy's loop, and ``env.rollout`` with its bookkeeping), against
+:class:`~neurobody.simulator.Simulator` (``stepping="fused"``) on the
 same circuit and batch, both in system-steps per second; and at batch 8, 100 steps continued
 in memory (:class:`~neurobody.live.LiveRun`, one call of the fused step) and a 100-step
 ``Simulator.run`` (which checks and packs a state TensorDict, logs events, records samples and
@@ -23,7 +24,6 @@ import statistics
 import time
 
 import torch
-from tensordict import TensorDict
 
 from neurobody import LiveRun, Simulator
 from neurobody.architectures import PaperConfig
@@ -39,13 +39,17 @@ def circuit(batch: int):
     return massspring_circuit(PaperConfig(learning=1.0), initial_phase=phases)
 
 
-def env_rate(env: CircuitEnv, steps: int) -> float:
-    """System-steps per second of ``steps`` environment steps with a constant action."""
-    action = TensorDict({"action": torch.full((env.batch_size[0], 1), 0.6, dtype=torch.float64)}, env.batch_size)
-    env.reset()
+def env_rate(env: CircuitEnv, steps: int, rollout: bool = False) -> float:
+    """System-steps per second of ``steps`` environment steps with a constant action: a policy's
+    loop (the action set on the last step's ``"next"``, which is stepped), or ``env.rollout``."""
+    action = torch.full((env.batch_size[0], 1), 0.6, dtype=torch.float64)
+    td = env.reset()
     start = time.perf_counter()
-    for _ in range(steps):
-        env.step(action)
+    if rollout:
+        env.rollout(steps, lambda td: td.set("action", action), break_when_any_done=False)
+    else:
+        for _ in range(steps):
+            td = env.step(td.set("action", action))["next"]
     return env.batch_size[0] * env.control_steps * steps / (time.perf_counter() - start)
 
 
@@ -88,15 +92,17 @@ def main() -> None:
     # compile and warm up every path
     for env in envs.values():
         env_rate(env, 3)
+    env_rate(envs["fused"], 3, rollout=True)
     run_rate(sim, state, 1000, 1)
     run_rate(short_sim, short_state, 100, 3)
     live = LiveRun(short_sim, short_state, read=["performance.E"])
     live_rate(live, 100, 3)
-    names = [*(f"env {n}" for n in envs), "simulator", "live", "short", "long"]
+    names = [*(f"env {n}" for n in envs), "rollout", "simulator", "live", "short", "long"]
     rates: dict[str, list[float]] = {name: [] for name in names}
     for _ in range(args.rounds):
         for name, env in envs.items():
             rates[f"env {name}"].append(env_rate(env, 200))
+        rates["rollout"].append(env_rate(envs["fused"], 200, rollout=True))
         rates["simulator"].append(run_rate(sim, state, 20_000, 1))
         rates["live"].append(live_rate(live, 100, 200))
         rates["short"].append(run_rate(short_sim, short_state, 100, 50))
@@ -105,7 +111,11 @@ def main() -> None:
     print(f"batch {b}, {k} RK4 steps per environment step, one thread, {args.rounds} rounds (medians):")
     for name in envs:
         ratio = median[f"env {name}"] / median["simulator"]
-        print(f"  env ({name}): {median[f'env {name}']:.3g} system-steps/s = {ratio:.2f} x the simulator")
+        print(
+            f"  env ({name}), a policy's loop: {median[f'env {name}']:.3g} system-steps/s = {ratio:.2f} x the simulator"
+        )
+    ratio = median["rollout"] / median["simulator"]
+    print(f"  env (fused) through env.rollout: {median['rollout']:.3g} = {ratio:.2f} x")
     print(f"  simulator (fused, runs of 20,000 steps): {median['simulator']:.3g} system-steps/s")
     long = median["long"]
     print(f"batch 8, a 100,000-step Simulator.run: {long:.3g} system-steps/s; 100 steps at a time:")

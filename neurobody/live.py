@@ -22,7 +22,6 @@ import warnings
 import weakref
 from collections.abc import Iterable
 
-import torch
 from tensordict import TensorDict
 from torch import Tensor
 
@@ -68,19 +67,21 @@ class LiveRun:
         self.simulator, self.circuit = simulator, simulator.circuit
         self.keys = [self.circuit.resolve(k)[0] for k in read]
         self._names = [str(k) for k in self.keys]
-        self._t0 = torch.tensor(float(t0), dtype=torch.float64)
+        self._t0 = float(t0)
         #: the steps taken since ``t0``
         self.steps = 0
         #: the flat state ``[D, B]`` (:meth:`~neurobody.circuit.Circuit.pack`'s layout); after a
         #: fused call, the fused step's buffers, valid until the next call but one: copy to keep
         self.yc, self.yd = simulator.pack(state)
+        #: whether the state the last :meth:`advance` reached is finite everywhere
+        self.finite = True
         self._fused = simulator.requested is Mode.FUSED and simulator.stepping is Mode.FUSED
         self._stepper: FusedStepper | None = None
 
     @property
     def t0(self) -> float:
         """The time the live run started from."""
-        return float(self._t0)
+        return self._t0
 
     @property
     def t(self) -> float:
@@ -126,8 +127,7 @@ class LiveRun:
         stepper = self._fused_stepper() if n else None
         if stepper is not None:
             # the run's start and its steps so far: the times do not depend on how it is split
-            n_steps = torch.tensor(n, dtype=torch.int64)
-            yc, yd, _, values, finite = stepper(self.yc, self.yd, self._t0, n_steps, 0, None, self.steps)
+            yc, yd, _, values, finite = stepper(self.yc, self.yd, self.t0, n, 0, None, self.steps)
         else:
             yc, yd, finite = self._in_chunks(n, strict)
             values = tuple(self.circuit.read(self.keys, yc, yd).values())
@@ -138,7 +138,7 @@ class LiveRun:
                 f"non-finite value in state {key} for batch element(s) {elems} between t={self.t:g} and"
                 f" t={self.t + n * self.simulator.dt:g}; the live run keeps its state at t={self.t:g}"
             )
-        self.yc, self.yd, self.steps = yc, yd, self.steps + n
+        self.yc, self.yd, self.steps, self.finite = yc, yd, self.steps + n, bool(finite)
         return {name: v.clone() for name, v in zip(self._names, values, strict=True)}
 
     def _in_chunks(self, n: int, strict: bool) -> tuple[Tensor, Tensor, bool]:

@@ -114,6 +114,8 @@ class CircuitEnv(EnvBase):
         # port may be both) at its end, in the fused call where there is one
         read = [str(k) for k in dict.fromkeys([*self._observed, self._reward])]
         self._live = LiveRun(self.simulator, self._start_state(b), read=read)
+        rows = self.circuit.discrete_rows(action_block, ["value"])
+        self._action_rows = slice(rows[0], rows[-1] + 1)
 
     # -- EnvBase ------------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -132,19 +134,24 @@ class CircuitEnv(EnvBase):
         return self._observe({"done": flags, "terminated": flags.clone(), "truncated": flags.clone()})
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        live = self._live
-        command = tensordict.get(self.action_key).to(live.yc.dtype)
-        live.yc, live.yd = self.circuit.assign(live.yc, live.yd, self._action_block, {"value": command})
+        live, b = self._live, self.batch_size[0]
+        # the held action's rows of the discrete state, written in place: the live run's own
+        # state, which no observation shares (they are copies)
+        live.yd[self._action_rows] = tensordict.get(self.action_key).reshape(b, -1).t()
         # a system that stops being finite steps on, its episode ended below
         read = live.advance(self.control_steps, strict=False)
-        self._steps += 1
-        b = self.batch_size[0]
-        terminated = ~(torch.isfinite(live.yc).all(dim=0) & torch.isfinite(live.yd).all(dim=0)).reshape(b, 1)
-        truncated = torch.zeros_like(terminated)
-        if self.max_steps is not None:
+        self._steps.add_(1)  # in place: an attribute set on the module costs more than the add
+        if live.finite:
+            terminated = torch.zeros(b, 1, dtype=torch.bool)
+        else:
+            terminated = ~(torch.isfinite(live.yc).all(dim=0) & torch.isfinite(live.yd).all(dim=0)).reshape(b, 1)
+        if self.max_steps is None:
+            truncated, done = torch.zeros(b, 1, dtype=torch.bool), terminated.clone()
+        else:
             truncated = (self._steps >= self.max_steps).reshape(b, 1) & ~terminated
+            done = terminated | truncated
         reward = read[str(self._reward)].reshape(b, 1).clone()
-        flags = {"reward": reward, "done": terminated | truncated, "terminated": terminated, "truncated": truncated}
+        flags = {"reward": reward, "done": done, "terminated": terminated, "truncated": truncated}
         return self._observe(flags, read)
 
     @property
@@ -171,7 +178,7 @@ class CircuitEnv(EnvBase):
             values = {
                 str(k): v.clone() for k, v in self.circuit.read(self._observed, self._live.yc, self._live.yd).items()
             }
-        out = TensorDict(extra, batch_size=self.batch_size)
+        nested: dict = dict(extra)
         for ref in self._observed:
-            out[ref.block, ref.port] = values[str(ref)]
-        return out
+            nested.setdefault(ref.block, {})[ref.port] = values[str(ref)]
+        return TensorDict(nested, batch_size=self.batch_size)

@@ -21,6 +21,7 @@ from ..circuit import Circuit
 from .build import build_library
 from .lanes import LIBMVEC_FLAGS, lanes_for, preamble, vector_libm
 from .lowering import Lowering, constant_array
+from .module_tensors import named_tensors, swapped_tensors, tensor_slots
 from .scalar import CTYPES, Emitter, FusionError, Sym, code_of
 
 __all__ = ["Coupling", "FusedStepper", "MIN_WORK_PER_THREAD"]
@@ -110,7 +111,7 @@ class FusedStepper:
         self.lanes = int(lanes)
         #: whether the lanes call glibc's vector libm (:func:`~neurobody.fused.lanes.vector_libm`)
         self.libmvec = vector_libm() and self.dtype == torch.float64 and self.lanes == 4
-        named = _named_tensors(circuit)
+        named = named_tensors(circuit)
         grad = [name for name, b in named if b.requires_grad]
         if grad:
             raise FusionError(
@@ -120,13 +121,15 @@ class FusedStepper:
         per_system = circuit.per_system_buffers(batch)
         self.batched = [name in per_system for name, _ in named]
         # where each tensor lives: read anew at each call (circuit.to(dtype) replaces them)
-        self.buffer_slots = _tensor_slots(circuit)
+        self.buffer_slots = tensor_slots(circuit)
         self.buffer_specs = [(b.shape, b.dtype) for _, b in named]
         #: the shared integer tensors, compiled in as constants
         self.literals = {
             k: b.clone() for k, (_, b) in enumerate(named) if not self.batched[k] and not b.dtype.is_floating_point
         }
         self._results: list | None = None
+        #: per side of the results, the call's array of addresses and the list it was made from
+        self._arrays: list[tuple | None] = [None, None]
         self.shapes = (tuple(yc.shape), tuple(yd.shape))
         self._buffers: list[Tensor] = []
         self._pointers: list[int] = []
@@ -136,7 +139,7 @@ class FusedStepper:
         t = torch.zeros((), dtype=torch.float64)
 
         def traced_step(yc, yd, t, *buffers):
-            with _buffers(circuit, buffers):
+            with swapped_tensors(circuit, buffers):
                 yc, yd, events = step(yc, yd, t)
             flat = [yc, yd]
             for name in self.names:
@@ -145,11 +148,11 @@ class FusedStepper:
             return tuple(flat)
 
         def traced_read(yc, yd, *buffers):
-            with _buffers(circuit, buffers):
+            with swapped_tensors(circuit, buffers):
                 return tuple(read(yc, yd))
 
         def traced_command(yc, yd, *buffers):
-            with _buffers(circuit, buffers):
+            with swapped_tensors(circuit, buffers):
                 return (coupling.command(yc, yd),)
 
         # a tensor a block holds as a plain attribute is read as a constant of the trace; the
@@ -433,11 +436,21 @@ class FusedStepper:
         """:meth:`fits`, and where it does, the circuit's tensors read again (one replaced by
         another of the same shape and dtype is read from its new address): what a caller that
         steps call by call, its circuit's tensors free to change between calls, checks first."""
-        current = self._current(yc, yd)
-        if current is None or not all(b.is_contiguous() for b in current):
+        if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
+            return False
+        current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+        versions = [b._version for b in current]
+        # the same tensors, not written in place since the last check (a resize is a write):
+        # their shapes, dtypes and integer values are as they were
+        if versions == self._versions and all(new is old for new, old in zip(current, self._buffers, strict=True)):
+            return True
+        if self._current(yc, yd) is None:
             return False
         if any(new is not old for new, old in zip(current, self._buffers, strict=True)):
+            if not all(b.is_contiguous() for b in current):
+                return False
             self._buffers, self._pointers = current, [b.data_ptr() for b in current]
+        self._versions = versions
         return True
 
     def twin(self) -> FusedStepper:
@@ -470,6 +483,7 @@ class FusedStepper:
                 raise FusionError(f"buffer {leaf} is not contiguous: the fused step reads it by address")
         # the tensors are kept, so that the addresses stay theirs
         self._buffers, self._pointers = current, [b.data_ptr() for b in current]
+        self._versions: list[int] | None = None  # the next bind checks them all
 
     def _outputs(self, batch: int) -> tuple:
         """Buffers for one call's results: the state (yc then yd), one tensor of integers (the
@@ -505,8 +519,8 @@ class FusedStepper:
         self,
         yc: Tensor,
         yd: Tensor,
-        t0: Tensor,
-        n: Tensor,
+        t0: Tensor | float,
+        n: Tensor | int,
         skip: int = 0,
         body: CompiledBody | None = None,
         offset: int = 0,
@@ -528,63 +542,41 @@ class FusedStepper:
         batch = yc.shape[-1]
         if self._results is None:
             self._results = [self._outputs(batch), self._outputs(batch)]
+            self._arrays = [None, None]
+            self._spans = [(r[0].data_ptr(), r[0].data_ptr() + r[0].nbytes) for r in self._results]
         # write into the buffer the input does not live in (a caller may have replaced one of
         # yc and yd since the last call, or hold both from calls before)
-        where = [{y.untyped_storage().data_ptr() for y in (yc, yd)} & {r[0].data_ptr()} for r in self._results]
+        starts = (yc.data_ptr(), yd.data_ptr())
+        where = [any(lo <= p < hi for p in starts) for lo, hi in self._spans]
         if all(where):
             yc, yd = yc.clone(), yd.clone()
         side = 1 if where[0] else 0
         state, (yc_out, yd_out), events, samples, finite, pointers, failed = self._results[side]
         torch.cat([yc.reshape(-1), yd.reshape(-1)], out=state)
-        args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
-        threads = self.threads
+        n, threads = int(n), self.threads
         if body is not None:
-            if int(n) % self.coupling.control_steps:
+            if n % self.coupling.control_steps:
                 raise ValueError(f"{n} steps are not whole control steps of {self.coupling.control_steps}")
+            args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
             args += [body.observe, body.act, body.context, failed.data_ptr()]
+            array = (ctypes.c_void_p * len(args))(*args)
             # the physics between the neural steps is the work: every thread gets plenty
             threads = min(batch, threads or body.threads or torch.get_num_threads())
         else:
+            # the addresses of a side's buffers and the circuit's tensors, kept while they are
+            # the same (a call that steps little pays for every microsecond)
+            kept = self._arrays[side]
+            if kept is None or kept[0] is not self._pointers:
+                args = [state.data_ptr(), *pointers[:1], *self._pointers, *pointers[1:]]
+                self._arrays[side] = kept = (self._pointers, (ctypes.c_void_p * len(args))(*args))
+            array = kept[1]
             threads = torch.get_num_threads() if threads is None else threads
             # a thread is started per call: only where it gets enough work to pay for its start
-            threads = max(1, min(threads, batch * int(n) * self.statements // MIN_WORK_PER_THREAD))
-        self.fn(batch, int(n), int(skip), float(t0), int(offset), threads, (ctypes.c_void_p * len(args))(*args))
+            threads = max(1, min(threads, batch * n * self.statements // MIN_WORK_PER_THREAD))
+        self.fn(batch, n, int(skip), float(t0), int(offset), threads, array)
         if body is not None:
             return yc_out, yd_out, events, samples, finite, failed
         return yc_out, yd_out, events, samples, finite
-
-
-class _buffers:
-    """Temporarily replace a module's tensors (in :func:`_named_tensors` order) by others."""
-
-    def __init__(self, module: torch.nn.Module, values: Sequence[Tensor]) -> None:
-        self.module, self.values = module, values
-
-    def __enter__(self):
-        self.saved = []
-        for (owner, table, leaf), new in zip(_tensor_slots(self.module), self.values, strict=True):
-            self.saved.append((owner, table, leaf, getattr(owner, table)[leaf]))
-            getattr(owner, table)[leaf] = new
-
-    def __exit__(self, *exc):
-        for owner, table, leaf, old in self.saved:
-            getattr(owner, table)[leaf] = old
-
-
-def _named_tensors(module: torch.nn.Module) -> list[tuple[str, Tensor]]:
-    """The tensors a step reads from the module: its buffers, then its parameters (a tensor
-    registered twice is replaced under both names)."""
-    return list(module.named_buffers(remove_duplicate=False)) + list(module.named_parameters(remove_duplicate=False))
-
-
-def _tensor_slots(module: torch.nn.Module) -> list[tuple[torch.nn.Module, str, str]]:
-    """Where each of :func:`_named_tensors` lives: its owner, its table, its name there."""
-    slots = []
-    for table, named in (("_buffers", module.named_buffers), ("_parameters", module.named_parameters)):
-        for name, _ in named(remove_duplicate=False):
-            owner, _, leaf = name.rpartition(".")
-            slots.append((module.get_submodule(owner) if owner else module, table, leaf))
-    return slots
 
 
 def _outputs(gm: torch.fx.GraphModule) -> list:
