@@ -3,14 +3,15 @@
 The paper's mass-spring circuit (Figure 1, learning on) at batch 64 as
 :class:`~neurobody.envs.CircuitEnv` with the CPGs' ``z`` as the action and 10 RK4 steps per
 environment step (a policy's loop, and ``env.rollout`` with its bookkeeping), against
-:class:`~neurobody.simulator.Simulator` (``stepping="fused"``) on the
-same circuit and batch, both in system-steps per second; and at batch 8, 100 steps continued
-in memory (:class:`~neurobody.live.LiveRun`, one call of the fused step) and a 100-step
-``Simulator.run`` (which checks and packs a state TensorDict, logs events, records samples and
-returns a :class:`~neurobody.recording.Run`), each against a 100,000-step run: a call's fixed
-cost. The sides of each ratio alternate in short rounds, so that a shared machine's load hits
-them alike; the ratio is the median. Goals: the environment >= 0.5 of the simulator; 100 steps
-at a time >= 0.8 of a long run.
+:class:`~neurobody.simulator.Simulator` (``stepping="fused"``) on the same circuit and batch, both
+in system-steps per second; and at batch 8, 100 steps continued in memory
+(:class:`~neurobody.live.LiveRun`, one call of the fused step) and a 100-step ``Simulator.run``
+(which checks and packs a state TensorDict, logs events, records samples and returns a
+:class:`~neurobody.recording.Run`), each against a 100,000-step run: a call's fixed cost; and a
+Lyapunov exponent renormalised every 100 steps (two live runs). The sides of each ratio
+alternate in short rounds, so that a shared machine's load hits them alike; the ratio is the
+median. Goals: the environment >= 0.5 of the simulator; 100 steps at a time >= 0.8 of a long
+run.
 
     python -m benchmarks.bench_env [--rounds 5] [--batch 64] [--control-steps 10] [--eager]
 
@@ -26,6 +27,7 @@ import time
 import torch
 
 from neurobody import LiveRun, Simulator
+from neurobody.analysis import lyapunov_of_circuit
 from neurobody.architectures import PaperConfig
 from neurobody.envs import CircuitEnv
 from neurobody.experiments.massspring import massspring_circuit
@@ -69,6 +71,14 @@ def live_rate(live: LiveRun, steps: int, repeats: int) -> float:
     return live.yc.shape[-1] * steps * repeats / (time.perf_counter() - start)
 
 
+def lyapunov_rate(sim: Simulator, state, intervals: int) -> float:
+    """System-steps per second of a Lyapunov exponent (a reference and a displaced copy)
+    renormalised every 100 steps."""
+    start = time.perf_counter()
+    lyapunov_of_circuit(sim, state, intervals * 100 * DT, 100 * DT)
+    return 2 * state.batch_size[0] * 100 * intervals / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=5)
@@ -97,7 +107,8 @@ def main() -> None:
     run_rate(short_sim, short_state, 100, 3)
     live = LiveRun(short_sim, short_state, read=["performance.E"])
     live_rate(live, 100, 3)
-    names = [*(f"env {n}" for n in envs), "rollout", "simulator", "live", "short", "long"]
+    lyapunov_rate(short_sim, short_state, 2)
+    names = [*(f"env {n}" for n in envs), "rollout", "simulator", "live", "lyapunov", "short", "long"]
     rates: dict[str, list[float]] = {name: [] for name in names}
     for _ in range(args.rounds):
         for name, env in envs.items():
@@ -105,6 +116,7 @@ def main() -> None:
         rates["rollout"].append(env_rate(envs["fused"], 200, rollout=True))
         rates["simulator"].append(run_rate(sim, state, 20_000, 1))
         rates["live"].append(live_rate(live, 100, 200))
+        rates["lyapunov"].append(lyapunov_rate(short_sim, short_state, 100))
         rates["short"].append(run_rate(short_sim, short_state, 100, 50))
         rates["long"].append(run_rate(short_sim, short_state, 100_000, 1))
     median = {name: statistics.median(r) for name, r in rates.items()}
@@ -121,6 +133,8 @@ def main() -> None:
     print(f"batch 8, a 100,000-step Simulator.run: {long:.3g} system-steps/s; 100 steps at a time:")
     print(f"  LiveRun.advance(100): {median['live']:.3g} = {median['live'] / long:.2f} x")
     print(f"  Simulator.run of 100 steps: {median['short']:.3g} = {median['short'] / long:.2f} x")
+    ratio = median["lyapunov"] / long
+    print(f"  lyapunov_of_circuit, renormalised every 100 steps: {median['lyapunov']:.3g} = {ratio:.2f} x")
 
 
 if __name__ == "__main__":

@@ -181,4 +181,6 @@ class CircuitEnv(EnvBase):
         nested: dict = dict(extra)
         for ref in self._observed:
             nested.setdefault(ref.block, {})[ref.port] = values[str(ref)]
-        return TensorDict(nested, batch_size=self.batch_size)
+        # unchecked, as torchrl's GymLikeEnv builds its steps' outputs: these are our own tensors
+        # of the batch size, and TensorDict()'s checks cost a tenth of a step
+        return TensorDict._new_unsafe(nested, batch_size=self.batch_size)
