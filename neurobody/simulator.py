@@ -221,6 +221,10 @@ class Simulator:
         counts them (off: faster for a scratch run; a power cut may then lose more than what
         followed the last checkpoint).
 
+        A loop of short runs that needs no records (a controller acting every few steps, a
+        renormalised Lyapunov exponent) goes faster through a :class:`~neurobody.live.LiveRun`,
+        which packs the state once and makes each piece one call of the fused step.
+
         Raises:
             SimulationError: a NaN or Inf appeared; the message names the block, state key and
                 batch elements, and what was recorded until then is kept (``error.run``).

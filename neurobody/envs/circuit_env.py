@@ -83,9 +83,15 @@ class CircuitEnv(EnvBase):
         held = HeldInput(shape, initial=circuit.input_value(target, *circuit.pack(start)))
         self.circuit = circuit.rewired({action_block: held}, [(PortRef(action_block, "value"), target)])
         self.action_target, self._action_block = target, action_block
-        stepping, k = "fused" if fused else "eager", int(control_steps)
-        self.simulator = Simulator(self.circuit, dt, every=k, chunk=k, stepping=stepping, progress=False)
         self.control_steps = int(control_steps)
+        self.simulator = Simulator(
+            self.circuit,
+            dt,
+            every=self.control_steps,
+            chunk=self.control_steps,
+            stepping="fused" if fused else "eager",
+            progress=False,
+        )
         self.max_steps = None if max_steps is None else int(max_steps)
         resolved = [self.circuit.resolve(k) for k in observations]
         if not resolved:
