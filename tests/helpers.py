@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from torch import nn
 
 from bodies.mujoco import MujocoBody
 from neurobody import Block, Event, Port
@@ -40,6 +41,26 @@ class Oscillator(Block):
             "q": torch.ones(batch, *self.state_ports[0].shape, dtype=dtype, device=device),
             "p": torch.zeros(batch, *self.state_ports[1].shape, dtype=dtype, device=device),
         }
+
+
+class Spring(Block):
+    """``q'' = -omega^2 q - damping q'`` with ``omega`` an ``nn.Parameter``, from q = 1, q' = 0."""
+
+    def __init__(self, omega: float, damping: float = 0.0) -> None:
+        super().__init__()
+        self.omega = nn.Parameter(torch.tensor(omega, dtype=torch.float64))
+        self.damping = float(damping)
+        self.state_ports = (Port("q", (1,)), Port("p", (1,)))
+        self.output_ports = (Port("q", (1,), feedthrough=False),)
+
+    def state_output(self, state):
+        return {"q": state["q"]}
+
+    def derivative(self, state, inputs):
+        return {"q": state["p"], "p": -(self.omega**2) * state["q"] - self.damping * state["p"]}
+
+    def initial_state(self, batch, dtype, device):
+        return {"q": torch.ones(batch, 1, dtype=dtype), "p": torch.zeros(batch, 1, dtype=dtype)}
 
 
 class Gain(Block):

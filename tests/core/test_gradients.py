@@ -8,32 +8,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from torch import nn
 
-from neurobody import Block, Circuit, Port, Simulator
+from neurobody import Circuit, Simulator
 from neurobody.architectures import PaperConfig, paper_circuit
 from neurobody.body import HeldBody
 from neurobody.experiments.massspring import massspring_circuit
-from tests.helpers import CrossingCounter, arm
-
-
-class Spring(Block):
-    """``q'' = -omega^2 q - c q'`` with ``omega`` an ``nn.Parameter``."""
-
-    def __init__(self, omega: float) -> None:
-        super().__init__()
-        self.omega = nn.Parameter(torch.tensor(omega, dtype=torch.float64))
-        self.state_ports = (Port("q", (1,)), Port("p", (1,)))
-        self.output_ports = (Port("q", (1,), feedthrough=False),)
-
-    def state_output(self, state):
-        return {"q": state["q"]}
-
-    def derivative(self, state, inputs):
-        return {"q": state["p"], "p": -(self.omega**2) * state["q"] - 0.1 * state["p"]}
-
-    def initial_state(self, batch, dtype, device):
-        return {"q": torch.ones(batch, 1, dtype=dtype), "p": torch.zeros(batch, 1, dtype=dtype)}
+from tests.helpers import CrossingCounter, Spring, arm
 
 
 def _spring_loss(circuit: Circuit, stepping="eager") -> tuple[torch.Tensor, object]:
@@ -58,7 +38,7 @@ def _central_difference(loss, parameter: torch.Tensor, h: float = 1e-6) -> torch
 
 
 def _spring_circuit() -> Circuit:
-    return Circuit({"spring": Spring(2.5), "count": CrossingCounter()}, ["spring.q -> count.u"])
+    return Circuit({"spring": Spring(2.5, damping=0.1), "count": CrossingCounter()}, ["spring.q -> count.u"])
 
 
 def test_an_nn_parameter_gets_its_gradient_through_rk4_and_events():

@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import pytest
 import torch
-from torch import nn
 
-from neurobody import Block, Circuit, LiveRun, Port, SimulationError, Simulator
+from neurobody import Circuit, LiveRun, SimulationError, Simulator
 from neurobody.body import HeldBody
-from tests.helpers import CrossingCounter, Exploder, Oscillator
+from tests.helpers import CrossingCounter, Exploder, Oscillator, Spring
 
 DT = 0.01
 
@@ -104,25 +103,6 @@ def test_a_non_finite_state_is_named_and_the_last_finite_state_kept():
     assert live.steps == 50 and torch.equal(live.yc, before)
     live.advance(100, strict=False)  # as an environment steps on
     assert live.steps == 150 and not bool(torch.isfinite(live.yc).all())
-
-
-class Spring(Block):
-    """``q'' = -omega^2 q`` with ``omega`` an ``nn.Parameter``."""
-
-    def __init__(self, omega: float) -> None:
-        super().__init__()
-        self.omega = nn.Parameter(torch.tensor(omega, dtype=torch.float64))
-        self.state_ports = (Port("q", (1,)), Port("p", (1,)))
-        self.output_ports = (Port("q", (1,), feedthrough=False),)
-
-    def state_output(self, state):
-        return {"q": state["q"]}
-
-    def derivative(self, state, inputs):
-        return {"q": state["p"], "p": -(self.omega**2) * state["q"]}
-
-    def initial_state(self, batch, dtype, device):
-        return {"q": torch.ones(batch, 1, dtype=dtype), "p": torch.zeros(batch, 1, dtype=dtype)}
 
 
 def test_a_circuit_requiring_a_gradient_steps_eagerly_with_its_gradient():
