@@ -128,11 +128,15 @@ class FusedStepper:
             k: b.clone() for k, (_, b) in enumerate(named) if not self.batched[k] and not b.dtype.is_floating_point
         }
         self._results: list | None = None
-        #: per side of the results, the call's array of addresses and the list it was made from
+        #: per side of the results, the call's array of addresses and the list it was made from,
+        #: and the addresses the side's state spans
         self._arrays: list[tuple | None] = [None, None]
+        self._spans: list[tuple[int, int]] = []
         self.shapes = (tuple(yc.shape), tuple(yd.shape))
         self._buffers: list[Tensor] = []
         self._pointers: list[int] = []
+        #: the tensors' in-place versions at the last full check (``None``: none since a refresh)
+        self._versions: list[int] | None = None
         self.batch = batch
         one = [b[:1] if batched else b for (_, b), batched in zip(named, self.batched, strict=True)]
         yc1, yd1 = yc[:, :1].clone(), yd[:, :1].clone()
@@ -430,23 +434,22 @@ class FusedStepper:
         """Whether this compiled step runs the state ``(yc, yd)`` with the circuit's tensors as
         they are: the state's dtype and batch size (which decides the tensors held per system),
         the tensors' shapes and dtypes, and the values of the integers compiled in."""
-        return self._current(yc, yd) is not None
+        return self._fits(yc, self._tensors())
 
     def bind(self, yc: Tensor, yd: Tensor) -> bool:
         """:meth:`fits`, and where it does, the circuit's tensors read again (one replaced by
         another of the same shape and dtype is read from its new address): what a caller that
         steps call by call, its circuit's tensors free to change between calls, checks first."""
-        if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
-            return False
-        current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+        current = self._tensors()
         versions = [b._version for b in current]
+        same = all(new is old for new, old in zip(current, self._buffers, strict=True))
         # the same tensors, not written in place since the last check (a resize is a write):
         # their shapes, dtypes and integer values are as they were
-        if versions == self._versions and all(new is old for new, old in zip(current, self._buffers, strict=True)):
+        if same and versions == self._versions and yc.dtype == self.dtype and yc.shape[-1] == self.batch:
             return True
-        if self._current(yc, yd) is None:
+        if not self._fits(yc, current):
             return False
-        if any(new is not old for new, old in zip(current, self._buffers, strict=True)):
+        if not same:
             if not all(b.is_contiguous() for b in current):
                 return False
             self._buffers, self._pointers = current, [b.data_ptr() for b in current]
@@ -461,19 +464,21 @@ class FusedStepper:
         other._results = None
         return other
 
-    def _current(self, yc: Tensor, yd: Tensor) -> list[Tensor] | None:
-        """The circuit's tensors the step reads, where they and the state fit it (else ``None``)."""
+    def _tensors(self) -> list[Tensor]:
+        """The circuit's tensors the step reads, where they live now."""
+        return [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+
+    def _fits(self, yc: Tensor, current: list[Tensor]) -> bool:
         if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
-            return None
-        current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+            return False
         if [(b.shape, b.dtype) for b in current] != self.buffer_specs:
-            return None
-        return current if all(torch.equal(current[k], v) for k, v in self.literals.items()) else None
+            return False
+        return all(torch.equal(current[k], v) for k, v in self.literals.items())
 
     def refresh(self) -> None:
         """Read the buffers' addresses again (the simulator does at the start of every run:
         ``circuit.to(dtype)`` may have replaced them; values changed in place need nothing)."""
-        current = [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+        current = self._tensors()
         for buf, (shape, dtype), (_, _, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
             if buf.shape != shape or buf.dtype != dtype:
                 raise FusionError(
@@ -483,7 +488,7 @@ class FusedStepper:
                 raise FusionError(f"buffer {leaf} is not contiguous: the fused step reads it by address")
         # the tensors are kept, so that the addresses stay theirs
         self._buffers, self._pointers = current, [b.data_ptr() for b in current]
-        self._versions: list[int] | None = None  # the next bind checks them all
+        self._versions = None  # the next bind checks them all
 
     def _outputs(self, batch: int) -> tuple:
         """Buffers for one call's results: the state (yc then yd), one tensor of integers (the
