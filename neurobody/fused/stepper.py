@@ -122,6 +122,8 @@ class FusedStepper:
         self.batched = [name in per_system for name, _ in named]
         # where each tensor lives: read anew at each call (circuit.to(dtype) replaces them)
         self.buffer_slots = tensor_slots(circuit)
+        # each slot's table (a module's own dict, which nn.Module keeps for its life) and name
+        self._tables = [(getattr(owner, table), leaf) for owner, table, leaf in self.buffer_slots]
         self.buffer_specs = [(b.shape, b.dtype) for _, b in named]
         #: the shared integer tensors, compiled in as constants
         self.literals = {
@@ -466,7 +468,7 @@ class FusedStepper:
 
     def _tensors(self) -> list[Tensor]:
         """The circuit's tensors the step reads, where they live now."""
-        return [getattr(owner, table)[leaf] for owner, table, leaf in self.buffer_slots]
+        return [table[leaf] for table, leaf in self._tables]
 
     def _fits(self, yc: Tensor, current: list[Tensor]) -> bool:
         if yc.dtype != self.dtype or yc.shape[-1] != self.batch:
