@@ -1,19 +1,27 @@
-"""The closed loop against raw physics: the paper's full architecture (Figure 1, with the speed
+"""The closed loop against its physics alone: the paper's full architecture (Figure 1, with the speed
 performance of eqs 24-25 and reflex learning on) co-simulated with the three-fin swimmer (section
-4.5.1) and the quadruped (section 4.6), batch 1 and batch 32, against raw MuJoCo stepping of the
-same model and batch measured in the same run.
+4.5.1) and the quadruped (section 4.6), batch 1 and batch 32, against MuJoCo stepping the same
+model and batch alone, measured in the same run.
 
-Both count physics steps per second over all batch elements. Raw stepping is what the body does
-without the neural circuit: :class:`mujoco.batch.Batch` stepping the model (its muscles included)
-one control step at a time with constant controls, positions and velocities computed after each
-call, on one thread per core. The closed loop is :class:`~neurobody.simulator.Simulator` with a
-control step of 20 ms (two RK4 neural steps of 10 ms) and the exploration recipes' records
+Both count physics steps per second over all batch elements. What a physics step costs depends on
+the motion (the solver's iterations, the contacts): the swimmer's physics steps at 0.9 of its rate
+at rest once its fins move. So the baseline is the closed loop's own motion replayed: copies of
+the model started from the closed loop's physics state and stepped a control step at a time under
+the controls it gave them (``ctrl = tanh(command)``, eq 16, recorded over ``--window`` simulated
+seconds), by :class:`mujoco.batch.Batch` on one thread per core, positions and velocities
+computed after each call; the closed loop is timed over the same window from the same state, and
+the largest difference between the two final ``qpos`` is printed as the check that they moved
+alike. Beside it, the rate of raw stepping under constant controls (``ctrl = 0.5``: a body at
+rest, the baseline before the replay) and the closed loop's rate over it.
+
+The closed loop is :class:`~neurobody.simulator.Simulator` with a control step of 20 ms (two
+RK4 neural steps of 10 ms) and the exploration recipes' records
 (``neurobody/experiments/robots.py``), run on in pieces of ``--piece`` simulated seconds (one
-``Simulator.run`` each; the robot recipes run 5 s pieces). The two alternate in short rounds,
-so that a shared machine's changing load hits both alike; the ratio is the median over rounds.
-Goal: the default closed loop >= 0.8 of raw physics at batch 32.
+``Simulator.run`` each; the robot recipes run 5 s pieces). The two sides alternate in short
+rounds, so that a shared machine's changing load hits both alike; the ratio is the median over
+rounds. Goal: the default closed loop >= 0.9 of its replayed physics at batch 32.
 
-    python benchmarks/bench_closed_loop.py [--rounds 5] [--seconds 1] [--piece 1] [--compile] [--profile]
+    python -m benchmarks.bench_closed_loop [--rounds 5] [--window 2] [--seconds 1] [--piece 1] [--compile] [--profile]
 
 The closed loop runs in these modes:
 
@@ -45,6 +53,7 @@ import time
 from pathlib import Path
 
 import mujoco
+import numpy as np
 import torch
 from mujoco.batch import Batch
 
@@ -102,22 +111,82 @@ class ClosedLoop:
         self.run = self.sim.run(circuit.initial_state(batch), 1.0)
         self.first_second = time.perf_counter() - start  # compiled: mostly compiling
 
-    def rate(self, seconds: float) -> float:
-        """Physics steps per second over about ``seconds`` (whole pieces of simulated time)."""
-        n, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            self.run = self.sim.run(self.run.state, self.piece, t0=self.run.t)
-            n += round(self.piece / self.body.physics_dt) * self.body.batch_size
-        return n / (time.perf_counter() - start)
+    def span(self, state, t0: float, duration: float) -> float:
+        """Physics steps per second of ``duration`` simulated seconds (whole pieces) from the neural
+        ``state`` at ``t0`` and the body as it is."""
+        pieces, t = round(duration / self.piece), t0
+        start = time.perf_counter()
+        for _ in range(pieces):
+            self.run = self.sim.run(state, self.piece, t0=t)
+            state, t = self.run.state, self.run.t
+        return pieces * round(self.piece / self.body.physics_dt) * self.body.batch_size / (time.perf_counter() - start)
 
 
-def compare(raw: RawStepping, loop: ClosedLoop, rounds: int, seconds: float) -> dict:
-    """Alternate ``rounds`` of raw and closed-loop timing; the best rates and the median ratio."""
-    pairs = [(raw.rate(seconds), loop.rate(seconds)) for _ in range(rounds)]
+class ReplayedPhysics:
+    """The physics of ``loop``'s next ``window`` simulated seconds without the circuit: its body's
+    model from its physics state, a control step at a time under the controls the closed loop
+    gives over that window (recorded once, through a second simulator of its circuit)."""
+
+    def __init__(self, loop: ClosedLoop, window: float):
+        body = loop.body
+        self.loop, self.window, self.start = loop, window, body.get_state()
+        self.neural, self.t0 = loop.run.state.clone(), loop.run.t
+        recorder = Simulator(
+            loop.sim.circuit,
+            DT,
+            record=["alpha.alpha"],
+            every=CONTROL_STEPS,
+            control_steps=CONTROL_STEPS,
+            body=body,
+            progress=False,
+            stepping="fused",
+        )
+        # sample 0 is the start; sample k the command at the end of the neural steps of control
+        # step k, which the physics of control step k holds
+        commands = recorder.run(self.neural.clone(), window, t0=self.t0).records["alpha", "alpha"]
+        self.ctrl = np.tanh(commands[:, 1:].numpy())
+        self.end = body.get_state()
+        self.muscles = np.array([body.model.actuator(n).id for n in body.muscle_names])
+        self.nstep = round(CONTROL_STEPS * DT / body.physics_dt)
+        self.sims = Batch(body.model, nsim=body.batch_size, nthread=min(os.cpu_count() or 1, body.batch_size))
+        self.qpos = slice(1, 1 + body.model.nq)  # mjSTATE_INTEGRATION: time, then qpos
+
+    def physics(self) -> float:
+        """Physics steps per second of the replay (from the start state, the recorded controls)."""
+        self.sims.state[:] = self.start
+        self.sims.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+        ctrl = self.sims.bind("ctrl")
+        start = time.perf_counter()
+        for k in range(self.ctrl.shape[1]):
+            ctrl[:, self.muscles] = self.ctrl[:, k]
+            self.sims.step(nstep=self.nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
+        return self.ctrl.shape[1] * self.nstep * self.sims.nsim / (time.perf_counter() - start)
+
+    def closed_loop(self) -> float:
+        """Physics steps per second of the closed loop over the same window from the same state."""
+        self.loop.body.set_state(self.start)
+        return self.loop.span(self.neural.clone(), self.t0, self.window)
+
+    def difference(self) -> float:
+        """The largest difference of the final ``qpos`` of the replay and of the closed loop."""
+        return float(np.abs(self.sims.state[:, self.qpos] - self.end[:, self.qpos]).max())
+
+
+def compare(raw: RawStepping, loop: ClosedLoop, rounds: int, seconds: float, window: float) -> dict:
+    """Alternate ``rounds`` of the replayed physics and the closed loop over the same window, and
+    of raw stepping at rest; the best rates and the median ratios."""
+    replay = ReplayedPhysics(loop, window)
+    pairs, rest = [], []
+    for _ in range(rounds):
+        pairs.append((replay.physics(), replay.closed_loop()))
+        rest.append(raw.rate(seconds))
     return {
-        "raw": max(r for r, _ in pairs),
+        "replay": max(r for r, _ in pairs),
         "loop": max(c for _, c in pairs),
         "ratio": statistics.median(c / r for r, c in pairs),
+        "raw": max(rest),
+        "raw ratio": statistics.median(c for _, c in pairs) / statistics.median(rest),
+        "difference": replay.difference(),
     }
 
 
@@ -149,14 +218,18 @@ def profile(loop: ClosedLoop, duration: float) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5, help="alternating rounds per measurement")
-    parser.add_argument("--seconds", type=float, default=1.0, help="wall-clock seconds per round and side")
+    parser.add_argument("--seconds", type=float, default=1.0, help="wall-clock seconds per round of physics at rest")
     parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd closed loop")
     parser.add_argument("--batches", default="1,32")
     parser.add_argument("--bodies", default="swimmer,quadruped")
     parser.add_argument("--profile", action="store_true", help="cProfile the default (fused) closed loop at batch 32")
     parser.add_argument("--piece", type=float, default=1.0, help="simulated seconds per Simulator.run")
+    parser.add_argument("--window", type=float, default=2.0, help="simulated seconds replayed (whole pieces)")
     parser.add_argument("--modes", default="eager,fused,fused-batch", help="comma list of the closed loop's modes")
     args = parser.parse_args()
+    pieces = args.window / args.piece
+    if pieces < 1 or abs(pieces - round(pieces)) > 1e-9:
+        parser.error(f"--window {args.window} is not a whole number of --piece {args.piece}")
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, mujoco {mujoco.__version__}, 1 torch thread, {os.cpu_count()} CPUs")
     makers = {"swimmer": swimmer_body, "quadruped": quadruped_body}
@@ -175,13 +248,17 @@ def main() -> None:
                 loop = ClosedLoop(make, batch, stepping=stepping, backend=backend, piece=args.piece)
                 if raw is None:
                     raw = RawStepping(loop.body.model, batch, round(CONTROL_STEPS * DT / loop.body.physics_dt))
-                found = compare(raw, loop, args.rounds, args.seconds)
-                line += f"  | {mode} {found['loop'] / 1e3:6.1f} k steps/s ratio {found['ratio']:.2f}"
+                found = compare(raw, loop, args.rounds, args.seconds, args.window)
+                line += (
+                    f"  | {mode} {found['loop'] / 1e3:6.1f} k steps/s: ratio {found['ratio']:.2f} to its replayed"
+                    f" physics ({found['replay'] / 1e3:.1f} k, qpos apart {found['difference']:.1e}),"
+                    f" {found['raw ratio']:.2f} to physics at rest"
+                )
                 if stepping != "eager":
                     line += f" (first second {loop.first_second:.0f} s)"
                 if args.profile and batch == 32 and mode == "fused":
                     profiled = profile(loop, 2.0)
-            print(f"{line}  | raw {found['raw'] / 1e3:6.1f} k steps/s", flush=True)
+            print(f"{line}  | physics at rest {found['raw'] / 1e3:6.1f} k steps/s", flush=True)
             if args.profile and batch == 32 and "fused" in modes:
                 print(profiled, flush=True)
 
