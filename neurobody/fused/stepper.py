@@ -120,10 +120,9 @@ class FusedStepper:
             )
         per_system = circuit.per_system_buffers(batch)
         self.batched = [name in per_system for name, _ in named]
-        # where each tensor lives: read anew at each call (circuit.to(dtype) replaces them)
-        self.buffer_slots = tensor_slots(circuit)
-        # each slot's table (a module's own dict, which nn.Module keeps for its life) and name
-        self._tables = [(getattr(owner, table), leaf) for owner, table, leaf in self.buffer_slots]
+        # where each tensor lives, read anew at each call (circuit.to(dtype) replaces them): its
+        # module's own table (a dict, which nn.Module keeps for its life) and its name there
+        self._tables = [(getattr(owner, table), leaf) for owner, table, leaf in tensor_slots(circuit)]
         self.buffer_specs = [(b.shape, b.dtype) for _, b in named]
         #: the shared integer tensors, compiled in as constants
         self.literals = {
@@ -481,7 +480,7 @@ class FusedStepper:
         """Read the buffers' addresses again (the simulator does at the start of every run:
         ``circuit.to(dtype)`` may have replaced them; values changed in place need nothing)."""
         current = self._tensors()
-        for buf, (shape, dtype), (_, _, leaf) in zip(current, self.buffer_specs, self.buffer_slots, strict=True):
+        for buf, (shape, dtype), (_, leaf) in zip(current, self.buffer_specs, self._tables, strict=True):
             if buf.shape != shape or buf.dtype != dtype:
                 raise FusionError(
                     f"buffer {leaf} is now {tuple(buf.shape)} {buf.dtype}, fused as {tuple(shape)} {dtype}"
